@@ -1,0 +1,41 @@
+# Two commands for a new user: `make demo` and `make test`.
+# Each creates .venv, installs the Debian and Python packages it needs, then runs.
+SHELL := /bin/bash
+PYTHON ?= python3
+VENV := .venv
+PY := $(VENV)/bin/python
+DEB_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6
+export MUJOCO_GL ?= egl
+export PYOPENGL_PLATFORM ?= egl
+
+.PHONY: demo test deps venv clean bench
+
+$(VENV)/.stamp-deb:
+	@mkdir -p $(VENV)
+	@missing=""; for p in $(DEB_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
+	if [ -n "$$missing" ]; then \
+	  echo "installing Debian packages:$$missing"; \
+	  if [ "$$(id -u)" = 0 ]; then SUDO=""; else SUDO="sudo"; fi; \
+	  $$SUDO apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -qq $$missing >/dev/null; \
+	fi
+	@touch $@
+
+$(VENV)/.stamp-py: pyproject.toml $(VENV)/.stamp-deb
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e ".[sim,test]"
+	@touch $@
+
+venv deps: $(VENV)/.stamp-py
+
+demo: $(VENV)/.stamp-py
+	$(VENV)/bin/looming demo --out results
+
+test: $(VENV)/.stamp-py
+	$(PY) -m pytest -q tests
+
+bench: $(VENV)/.stamp-py
+	$(VENV)/bin/looming bench --out results/bench
+
+clean:
+	rm -rf $(VENV) results build src/*.egg-info
