@@ -1,0 +1,79 @@
+"""Command line: ``looming demo | experiment | estimate | simulate | bench``.
+
+Thin by design: it parses, calls the library, writes results.  Known errors
+(:class:`looming.LoomingError`, bad files) are printed as one line on stderr
+with exit code 2, never a traceback.
+
+Sub-command groups live in ``looming.cli_<area>`` modules, each with a
+``register(app)`` function, so that each area keeps its command beside its
+code.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from typing import Sequence
+
+import typer
+
+from .types import LoomingError
+
+app = typer.Typer(
+    name="looming",
+    help="Visual looming (1/time-to-contact) from texture density around a fixated point.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+_AREAS = ("looming.cli_experiment", "looming.cli_bench", "looming.cli_sim", "looming.cli_estimate")
+for _mod in _AREAS:
+    try:
+        importlib.import_module(_mod).register(app)
+    except ModuleNotFoundError as _exc:  # an area not built yet
+        if _exc.name != _mod:
+            raise
+
+
+def fail(message: str, code: int = 2) -> "typer.Exit":
+    """Print one line on stderr and return an Exit to raise."""
+    typer.echo(f"error: {message}", err=True)
+    return typer.Exit(code)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI with ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
+
+    Every :class:`LoomingError`, ``ValueError`` and ``OSError`` escaping a command
+    becomes one line on stderr and exit code 2.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        app(args=args, standalone_mode=False)
+    except typer.Exit as exc:
+        return int(exc.exit_code or 0)
+    except SystemExit as exc:  # click's own exits
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    except (LoomingError, ValueError, OSError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        return 2
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        return 130
+    except Exception as exc:  # click usage errors and the like
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            exc.show()
+            return exc.exit_code
+        if isinstance(exc, click.exceptions.Abort):
+            typer.echo("aborted", err=True)
+            return 1
+        raise
+    return 0
+
+
+def entry() -> None:
+    """Console-script entry point."""
+    sys.exit(main())
