@@ -195,9 +195,11 @@ def plane_from_slant_tilt(
     """Plane through the point ``(0, 0, range_mm)`` on the optical axis of a camera at the origin.
 
     The unit normal (pointing away from the camera) is
-    ``n = (sin(theta) cos(tau), sin(theta) sin(tau), cos(theta))``; the texture's
-    ``u`` axis lies along the tilt direction in the plane, ``v`` across it, both
-    turned by ``spin_rad`` about the normal.
+    ``n = (-sin(theta) cos(tau), -sin(theta) sin(tau), cos(theta))``, so that the
+    surface recedes (depth grows) along the image direction ``tau``; the
+    texture's ``u`` axis lies along the tilt direction in the plane
+    (``u = (cos(theta) cos(tau), cos(theta) sin(tau), sin(theta))``), ``v``
+    across it, both turned by ``spin_rad`` about the normal.
 
     Parameters
     ----------
@@ -215,9 +217,9 @@ def plane_from_slant_tilt(
         raise ValueError(f"slant_rad must be in [0, pi/2), got {slant_rad!r}")
     st, ct = np.sin(slant_rad), np.cos(slant_rad)
     sa, ca = np.sin(tilt_rad), np.cos(tilt_rad)
-    u = np.array([ct * ca, ct * sa, -st])
+    u = np.array([ct * ca, ct * sa, st])
     v = np.array([-sa, ca, 0.0])
-    n = np.array([st * ca, st * sa, ct])
+    n = np.array([-st * ca, -st * sa, ct])
     if spin_rad:
         R = rotation_about_axis(n, spin_rad)
         u, v = R @ u, R @ v
