@@ -45,17 +45,31 @@ class PaperDensityConfig:
     margin_px : int
         Extra border around the window in which components are labelled, so
         that a primitive cut by the window edge is counted by its centroid.
+    lines_per_direction : int
+        1 (the paper): one radial line through the fixation point per direction.
+        More: that many parallel lines per direction, spread evenly across the
+        window (the same directional density under the local affine model,
+        sampled with less noise); an option beyond the paper.
+    max_slant_deg : float
+        Slants from eq. (17) above this are clipped: beyond it ``tan(theta)`` in
+        eq. (13) turns a small count error into an unbounded looming error.
     """
 
     threshold: float = 0.15
     n_lines: int = 8
     margin_px: int = 16
+    lines_per_direction: int = 1
+    max_slant_deg: float = 75.0
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.threshold) or self.threshold <= 0:
             raise ValueError(f"threshold must be positive, got {self.threshold!r}")
         if self.n_lines < 4 or self.n_lines % 4:
             raise ValueError(f"n_lines must be a multiple of 4 (>= 4), got {self.n_lines!r}")
+        if self.lines_per_direction < 1:
+            raise ValueError(f"lines_per_direction must be >= 1, got {self.lines_per_direction!r}")
+        if not 0 < self.max_slant_deg < 90:
+            raise ValueError(f"max_slant_deg must be in (0, 90), got {self.max_slant_deg!r}")
         if self.margin_px < 0:
             raise ValueError(f"margin_px must be >= 0, got {self.margin_px!r}")
 
@@ -103,26 +117,34 @@ def count_primitives(edges_with_margin: np.ndarray, margin_px: int) -> int:
     return int(inside.sum())
 
 
-def radial_line_crossings(edges: np.ndarray, n_lines: int) -> tuple[np.ndarray, np.ndarray]:
+def radial_line_crossings(edges: np.ndarray, n_lines: int, lines_per_direction: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Crossing densities along ``n_lines`` radial lines through the window centre.
 
-    Each line runs the full width of the window (its inscribed circle's
-    diameter), sampled at 1 px spacing with nearest-neighbour lookup; a
-    crossing is a run of edge pixels.  Returns the angles (rad, in ``[0, pi)``)
-    and crossings per pixel of line length.
+    Each line is a chord of the window's inscribed circle (the radial line
+    through the centre is its diameter), sampled at 1 px spacing with
+    nearest-neighbour lookup; a crossing is a run of edge pixels.  With
+    ``lines_per_direction > 1`` parallel chords at offsets spread evenly over
+    the middle 80% of the circle are added to each direction.  Returns the
+    angles (rad, in ``[0, pi)``) and crossings per pixel of line length.
     """
     h, w = edges.shape
     cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
     radius = (min(h, w) - 1) / 2.0
-    steps = np.arange(-np.floor(radius), np.floor(radius) + 1.0)
     angles = np.arange(n_lines) * np.pi / n_lines
+    offsets = np.linspace(-0.8, 0.8, lines_per_direction) * radius if lines_per_direction > 1 else np.zeros(1)
     dens = np.empty(n_lines)
     for i, a in enumerate(angles):
-        xs = np.clip(np.rint(cx + steps * np.cos(a)).astype(int), 0, w - 1)
-        ys = np.clip(np.rint(cy + steps * np.sin(a)).astype(int), 0, h - 1)
-        line = edges[ys, xs].astype(np.int8)
-        runs = int(np.count_nonzero(np.diff(line) == 1)) + int(line[0] == 1)
-        dens[i] = runs / float(steps.size)
+        ca, sa = np.cos(a), np.sin(a)
+        runs, length = 0, 0
+        for off in offsets:
+            half = np.floor(np.sqrt(max(radius * radius - off * off, 0.0)))
+            steps = np.arange(-half, half + 1.0)
+            xs = np.clip(np.rint(cx + steps * ca - off * sa).astype(int), 0, w - 1)
+            ys = np.clip(np.rint(cy + steps * sa + off * ca).astype(int), 0, h - 1)
+            line = edges[ys, xs].astype(np.int8)
+            runs += int(np.count_nonzero(np.diff(line) == 1)) + int(line[0] == 1)
+            length += steps.size
+        dens[i] = runs / float(length)
     return angles, dens
 
 
@@ -137,7 +159,7 @@ def paper_density(window_with_margin: np.ndarray, config: PaperDensityConfig = P
     edges = edges_all[m : edges_all.shape[0] - m, m : edges_all.shape[1] - m] if m else edges_all
     count = count_primitives(edges_all, m)
     area = float(edges.size)
-    angles, dirs = radial_line_crossings(edges, config.n_lines)
+    angles, dirs = radial_line_crossings(edges, config.n_lines, config.lines_per_direction)
     return PaperDensity(
         gamma=count / area,
         count=count,

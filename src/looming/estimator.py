@@ -89,7 +89,7 @@ class PaperMethod:
 
     def __init__(self, camera: Camera, window_px: int, config: PaperConfig | None = None, **options: Any) -> None:
         if config is None:
-            dens_keys = {"threshold", "n_lines", "margin_px"}
+            dens_keys = {f for f in PaperDensityConfig.__dataclass_fields__}
             dens = PaperDensityConfig(**{k: v for k, v in options.items() if k in dens_keys})
             rest = {k: v for k, v in options.items() if k not in dens_keys}
             try:
@@ -124,7 +124,7 @@ class PaperMethod:
                 t_s, f"too little texture in the window ({d.count} primitives < {cfg.min_count})", self.name,
                 density=d.gamma, extras=extras,
             )
-        slant = sl.slant_rad if sl.valid else 0.0
+        slant = min(sl.slant_rad, math.radians(cfg.density.max_slant_deg)) if sl.valid else 0.0
         tilt = sl.tilt_rad if sl.valid else math.nan
         ln_g = math.log(d.gamma)
         prev, self._prev = self._prev, (t_s, ln_g, slant)

@@ -96,8 +96,10 @@ def _to_unit_gray(img: np.ndarray) -> np.ndarray:
 
 def _poisson_disc_centres(size_px: int, min_dist: float, n_target: int, rng: np.random.Generator) -> np.ndarray:
     """Random centres on a torus of side ``size_px`` with pairwise distance >= ``min_dist`` (dart throwing on a grid)."""
-    cell = min_dist / np.sqrt(2.0)
-    ng = int(np.ceil(size_px / cell))
+    # cells of equal size that tile the torus, no wider than min_dist/sqrt(2) (one point a
+    # cell) and at least min_dist/2 wide (so the +-2 neighbourhood holds every close point)
+    ng = int(np.ceil(size_px / (min_dist / np.sqrt(2.0))))
+    cell = size_px / ng
     grid = -np.ones((ng, ng), dtype=np.int64)
     pts: list[tuple[float, float]] = []
     tries = 0

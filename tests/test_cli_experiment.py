@@ -1,0 +1,64 @@
+import json
+import subprocess
+import sys
+
+import pytest
+
+from looming.cli import main
+
+
+def test_approach_json(capsys, tmp_path):
+    rc = main(["experiment", "approach", "--texture", "blobs", "--slant", "30", "--end-mm", "800", "--json", "--out", str(tmp_path)])
+    assert rc == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["texture"] == "blobs" and d["slant_deg"] == 30 and d["method"] == "paper"
+    assert len(d["frames"]) == 11
+    assert {"range_mm", "looming_true", "looming_est", "slant_est_deg", "valid"} <= set(d["frames"][1])
+    assert set(d["summary"]) == {"median_rel_err", "p90_rel_err", "slant_mae_deg", "valid_fraction"}
+    assert d["frames"][0]["looming_true"] == pytest.approx(20 / 1000)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["density_blobs_slant30_paper.png", "looming_blobs_slant30.png"]
+
+
+def test_suite_writes_table(capsys, tmp_path):
+    rc = main(["experiment", "suite", "--textures", "dots", "--json", "--out", str(tmp_path)])
+    assert rc == 0
+    d = json.loads(capsys.readouterr().out)
+    assert [(r["slant_deg"], r["rotation_deg_per_step"]) for r in d["rows"]] == [(0, 0), (30, 0), (45, 0), (30, -1)]
+    assert set(d["rows"][0]) == {"texture", "slant_deg", "rotation_deg_per_step", "method", "median_rel_err", "p90_rel_err", "slant_mae_deg", "valid_fraction"}
+    assert (tmp_path / "suite.md").read_text().startswith("| texture")
+    assert json.loads((tmp_path / "suite.json").read_text()) == d
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (["--texture", "nope"], "unknown texture"),
+        (["--texture", "/no/such/file.png"], "not found"),
+        (["--step-mm", "0"], "step-mm"),
+        (["--end-mm", "1200"], "end-mm"),
+        (["--method", "nope"], "unknown method"),
+        (["--window-px", "900"], "window"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2(capsys, tmp_path, args, needle):
+    out = tmp_path / "out"
+    rc = main(["experiment", "approach", "--out", str(out), *args])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert needle in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+    assert not out.exists()  # nothing half-written
+
+
+def test_console_script_exit_code():
+    r = subprocess.run([sys.executable, "-c", "from looming.cli import entry; entry()", "experiment", "approach", "--texture", "nope"],
+                       capture_output=True, text=True)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+
+
+def test_core_does_not_import_plotting_or_cli():
+    code = (
+        "import sys, looming, looming.estimator, looming.render, looming.experiments, looming.density, looming.slant;"
+        "print(any(m in sys.modules for m in ('matplotlib', 'typer', 'mujoco')))"
+    )
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.strip() == "False"

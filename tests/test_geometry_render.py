@@ -1,0 +1,108 @@
+"""Geometry and the exact renderer against independent references."""
+
+import cv2
+import numpy as np
+import pytest
+
+from looming import Camera, CameraPose, LoomingError, plane_from_slant_tilt
+from looming.geometry import (
+    homography_image_from_plane,
+    looming_from_range_fn,
+    range_along_ray_mm,
+    rotation_about_axis,
+    slant_at_ray_rad,
+)
+from looming.render import CameraEffects, render_plane
+from looming.textures import load_texture
+
+
+def _general_pose():
+    R = rotation_about_axis([0.3, -0.5, 0.8], 0.35)
+    return CameraPose(R_cam_from_world=R, center_world=np.array([40.0, -25.0, -60.0]))
+
+
+@pytest.mark.parametrize("slant_deg,tilt_deg", [(0, 0), (30, 90), (45, 20), (60, 200)])
+def test_homography_matches_cv2_project_points(slant_deg, tilt_deg):
+    cam = Camera(640, 480, 750.0, cx=317.3, cy=245.9)
+    plane = plane_from_slant_tilt(900.0, np.radians(slant_deg), np.radians(tilt_deg), spin_rad=0.4)
+    pose = _general_pose()
+    H = homography_image_from_plane(cam, plane, pose)
+    rng = np.random.default_rng(1)
+    st = rng.uniform(-150, 150, (50, 2))
+    pts3 = plane.point(st[:, 0], st[:, 1])
+    rvec, tvec = pose.rvec_tvec
+    ref, _ = cv2.projectPoints(pts3.reshape(-1, 1, 3), rvec, tvec, cam.K, None)
+    h = np.c_[st, np.ones(len(st))] @ H.T
+    ours = h[:, :2] / h[:, 2:]
+    assert np.max(np.abs(ours - ref.reshape(-1, 2))) < 1e-6
+
+
+def test_plane_geometry_ground_truth():
+    cam = Camera(512, 512, 800.0)
+    plane = plane_from_slant_tilt(1000.0, np.radians(30), np.radians(90))
+    assert range_along_ray_mm(cam, plane) == pytest.approx(1000.0)
+    assert slant_at_ray_rad(cam, plane) == pytest.approx(np.radians(30))
+    # the surface recedes along the tilt direction (+y in the image for tilt 90 deg)
+    below = range_along_ray_mm(cam, plane, xy=(255.5, 355.5))
+    above = range_along_ray_mm(cam, plane, xy=(255.5, 155.5))
+    assert below > 1000.0 > above
+    # constant closing speed v: L = v / R exactly (eq. 1)
+    assert looming_from_range_fn(lambda t: 1000.0 - 20.0 * t, 10.0) == pytest.approx(20.0 / 800.0, rel=1e-8)
+
+
+def test_camera_rejects_bad_intrinsics():
+    with pytest.raises(ValueError, match="focal_px"):
+        Camera(64, 64, -5.0)
+    with pytest.raises(ValueError, match="width"):
+        Camera(0, 64, 100.0)
+
+
+# Tolerances: a 4x4 box rule integrates exactly wherever the bilinear texture
+# is linear within a sub-cell; only sub-cells that straddle a texel boundary
+# (a slope discontinuity) err, by at most (1/8) |slope jump| h^2 with h = 1/4 px.
+# On the blobs texture (edges 1 px wide in texture pixels, magnified here) that
+# bounds a pixel's error near 0.02 and averages far below 0.002.  When the
+# texture is minified (0.1 mm/px at 1000 mm: 12.5 texels per pixel) the 4x
+# sampler reads a pre-filtered mip level instead, whose 2x2 box pre-filter is
+# wider than the exact footprint: pixels differ by up to ~0.04 and 0.006 on average.
+@pytest.mark.parametrize(
+    "mm_per_px,range_mm,mean_tol,max_tol",
+    [(0.5, 1000.0, 0.002, 0.02), (0.5, 400.0, 0.002, 0.02), (0.1, 1000.0, 0.01, 0.06)],
+)
+def test_render_agrees_with_16x_supersampled_reference(mm_per_px, range_mm, mean_tol, max_tol):
+    cam = Camera(128, 128, 800.0)
+    tex = load_texture("blobs").with_scale(mm_per_px)
+    plane = plane_from_slant_tilt(range_mm, np.radians(40), 0.7)
+    a = render_plane(cam, tex, plane, supersample=4)
+    b = render_plane(cam, tex, plane, supersample=16)
+    d = np.abs(a - b)
+    assert d.mean() < mean_tol and d.max() < max_tol
+
+
+def test_render_fronto_parallel_is_a_scaled_texture():
+    """At slant 0 the image is the texture scaled by f * mm_per_px / R: compare with cv2.resize(INTER_AREA)."""
+    tex = load_texture("gravel")
+    cam = Camera(64, 64, 800.0)
+    R = 800.0 * tex.mm_per_px * 2.0  # exactly 2 texture px per image px (minified by 2)
+    img = render_plane(cam, tex, plane_from_slant_tilt(R), supersample=4)
+    h, w = tex.image.shape
+    ref = cv2.resize(tex.image, (w // 2, h // 2), interpolation=cv2.INTER_AREA)
+    c = (h // 2 - 1) // 2
+    crop = ref[c - 31 : c + 33, c - 31 : c + 33]
+    assert np.abs(img - crop).mean() < 0.01
+
+
+def test_roi_and_effects():
+    cam = Camera(96, 96, 800.0)
+    tex = load_texture("blobs")
+    plane = plane_from_slant_tilt(700.0)
+    full = render_plane(cam, tex, plane)
+    part = render_plane(cam, tex, plane, roi=(20, 30, 70, 80), background=0.25)
+    assert np.allclose(part[30:80, 20:70], full[30:80, 20:70])
+    assert np.all(part[:30] == 0.25)
+    e = render_plane(cam, tex, plane, effects=CameraEffects(gain=0.5, offset=0.1))
+    assert np.allclose(e, np.clip(0.5 * full + 0.1, 0, 1), atol=1e-6)
+    noisy = render_plane(cam, tex, plane, effects=CameraEffects(noise_sigma=8 / 255, clip=False), rng=3)
+    assert np.std(noisy - full) == pytest.approx(8 / 255, rel=0.1)
+    with pytest.raises(LoomingError):
+        render_plane(cam, tex, plane, supersample=0)
