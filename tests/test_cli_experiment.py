@@ -62,3 +62,12 @@ def test_core_does_not_import_plotting_or_cli():
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "False"
+
+
+def test_demo_writes_summary(capsys, tmp_path):
+    rc = main(["demo", "--out", str(tmp_path), "--textures", "dots", "--method", "paper", "--no-sim"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "| dots | 0 |" in out
+    assert (tmp_path / "summary.md").read_text().startswith("# looming demo")
+    assert (tmp_path / "figures" / "looming_dots_slant0.png").stat().st_size > 1000

@@ -145,6 +145,7 @@ def demo(
     out: Path = typer.Option(Path("results"), "--out", help="output folder"),
     method: Optional[str] = typer.Option(None, "--method", help="comma-separated methods (default: paper and robust)"),
     no_sim: bool = typer.Option(False, "--no-sim", help="skip the closed-loop episode"),
+    textures: Optional[str] = typer.Option(None, "--textures", help="comma-separated textures (default: the embedded ones)"),
 ) -> None:
     """The suite on the embedded textures, figures and a markdown summary into OUT, the table printed."""
     from .experiments.figures import suite_table_markdown
@@ -154,7 +155,8 @@ def demo(
 
     t0 = time.time()
     methods = _check_methods(_split(method) or [m for m in ("paper", "robust") if m in available_methods()])
-    rows, results = _run_suite_cli(embedded_texture_names(), methods, 200, quiet=False)
+    texs = _split(textures) or embedded_texture_names()
+    rows, results = _run_suite_cli(texs, methods, 200, quiet=False)
     table = suite_table_markdown(rows)
     atomic_write_json(out / "suite.json", {"rows": [r.to_dict() for r in rows]})
     _suite_figures(results, out)

@@ -244,7 +244,7 @@ def _load_cached(name: str, mm_per_px: float | None) -> Texture:
         if not p.is_file():
             raise LoomingError(f"unknown Brodatz plate {name!r}; present: {', '.join(brodatz_names())}")
         img = _to_unit_gray(_read_image(p))
-        # 300 px plates printed at 1.6 mm/px (480 mm); the 640 px cane at 0.8 mm/px (512 mm).
+        # 300 px plates printed at 1.6 mm/px (480 mm); the 640 px cane at 0.75 mm/px (480 mm).
         default = 480.0 / max(img.shape)
         return Texture(name, img, mm_per_px or default, "reflect")
     p = Path(name).expanduser()
