@@ -106,3 +106,35 @@ def test_roi_and_effects():
     assert np.std(noisy - full) == pytest.approx(8 / 255, rel=0.1)
     with pytest.raises(LoomingError):
         render_plane(cam, tex, plane, supersample=0)
+
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    range_mm=st.floats(100.0, 5000.0),
+    slant_deg=st.floats(0.0, 80.0),
+    tilt_deg=st.floats(-180.0, 180.0),
+    dx=st.floats(-200.0, 200.0),
+    dy=st.floats(-200.0, 200.0),
+)
+def test_off_axis_density_law(range_mm, slant_deg, tilt_deg, dx, dy):
+    """NOTES.md's corrected eq. (6): a surface patch dA images to dA cos(theta') |p|^3 / (R^2 f),
+    checked against the homography's Jacobian at any pixel (fronto-parallel: the same everywhere)."""
+    cam = Camera(512, 512, 800.0)
+    plane = plane_from_slant_tilt(range_mm, np.radians(slant_deg), np.radians(tilt_deg))
+    H = homography_image_from_plane(cam, plane)
+    xy = (cam.cx + dx, cam.cy + dy)
+    R = range_along_ray_mm(cam, plane, xy=xy)
+    theta_p = slant_at_ray_rad(cam, plane, xy=xy)
+    # Jacobian of the image-from-plane map at the plane point seen at xy
+    Hinv = np.linalg.inv(H)
+    s = Hinv @ np.array([xy[0], xy[1], 1.0])
+    s = s[:2] / s[2]
+    h = H @ np.array([s[0], s[1], 1.0])
+    J = (H[:2, :2] * h[2] - np.outer(h[:2], H[2, :2])) / h[2] ** 2
+    p = np.array([dx, dy, cam.focal_px])
+    want = np.cos(theta_p) * np.linalg.norm(p) ** 3 / (R**2 * cam.focal_px)
+    assert abs(np.linalg.det(J)) == pytest.approx(want, rel=1e-6)
