@@ -1,0 +1,99 @@
+"""``looming bench``: every method on the same rendered frames, under six conditions."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from .types import LoomingError
+
+__all__ = ["register"]
+
+
+def _split(text: str | None) -> tuple[str, ...] | None:
+    if text is None:
+        return None
+    items = tuple(s.strip() for s in text.split(",") if s.strip())
+    if not items:
+        raise LoomingError(f"empty list {text!r}")
+    return items
+
+
+def _floats(text: str | None, what: str) -> tuple[float, ...] | None:
+    items = _split(text)
+    if items is None:
+        return None
+    try:
+        return tuple(float(s) for s in items)
+    except ValueError:
+        raise LoomingError(f"{what} must be comma-separated numbers, got {text!r}") from None
+
+
+def bench(
+    quick: bool = typer.Option(False, "--quick", help="Fewer textures, slants and frames (a few minutes)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout instead of a table."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Write bench.json, bench.md and bench.png into this folder."),
+    methods: Optional[str] = typer.Option(None, "--methods", help="Comma-separated methods (default: every available one)."),
+    conditions: Optional[str] = typer.Option(None, "--conditions", help="Comma-separated subset of standard,large_steps,noise_blur,roll,dynamic_texture,low_contrast."),
+    textures: Optional[str] = typer.Option(None, "--textures", help="Comma-separated textures (default gravel,blobs,D66)."),
+    slants: Optional[str] = typer.Option(None, "--slants", help="Comma-separated slants in degrees (default 0,30,45)."),
+    end_mm: Optional[float] = typer.Option(None, "--end-mm", help="Nearest range of the approach in mm (default 400)."),
+    no_plot: bool = typer.Option(False, "--no-plot", help="With --out, skip the PNG."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress lines on stderr."),
+) -> None:
+    """Run every method on the same rendered approaches under every condition and compare error, validity and cost."""
+    from . import bench as b
+
+    base = b.quick_config() if quick else b.BenchConfig()
+    slant_list = _floats(slants, "--slants")
+    if slant_list is not None and any(not 0 <= s <= 80 for s in slant_list):
+        raise LoomingError(f"--slants must lie in 0..80 degrees, got {slants}")
+    if end_mm is not None and not (0 < end_mm < base.start_mm):
+        raise LoomingError(f"--end-mm must be between 0 and {base.start_mm:g}, got {end_mm:g}")
+    cfg = b.with_overrides(
+        base, methods=_split(methods), conditions=_split(conditions), textures=_split(textures),
+        slants_deg=slant_list, end_mm=end_mm,
+    )
+    cfg.method_names()  # fail early on an unknown method
+    progress = None if quiet else (lambda msg: typer.echo(msg, err=True))
+    result = b.run_bench(cfg, progress=progress)
+    if out is not None:
+        b.write_outputs(result, out, plot=not no_plot)
+    if json_out:
+        typer.echo(json.dumps({"rows": [r.to_dict() for r in result.rows], "skipped": result.skipped}, indent=1))
+        return
+    _print_table(result)
+    if out is not None and not quiet:
+        typer.echo(f"wrote {out / 'bench.json'}", err=True)
+
+
+def _print_table(result) -> None:  # noqa: ANN001
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="looming bench (200 x 200 window, f = 800 px)")
+    for col, just in (("condition", "left"), ("method", "left"), ("median rel. err %", "right"), ("MiD err x1e4", "right"), ("valid %", "right"), ("ms/frame", "right")):
+        t.add_column(col, justify=just)  # type: ignore[arg-type]
+    last = None
+    for r in result.rows:
+        if last is not None and r.condition != last:
+            t.add_section()
+        last = r.condition
+        t.add_row(
+            r.condition, r.method,
+            "-" if r.median_rel_err is None else f"{100 * r.median_rel_err:.1f}",
+            "-" if r.mid_err_1e4 is None else f"{r.mid_err_1e4:.0f}",
+            f"{100 * r.valid_fraction:.0f}",
+            "-" if r.ms_per_frame is None else f"{r.ms_per_frame:.1f}",
+        )
+    Console().print(t)
+    for s in result.skipped:
+        typer.echo(f"skipped {s}", err=True)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``looming bench`` to ``app``."""
+    app.command("bench")(bench)
