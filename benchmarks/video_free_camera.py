@@ -1,0 +1,143 @@
+"""Looming from a free (non-fixating) camera: software fixation with and without virtual rotation.
+
+A camera without a fixating head approaches a textured plane from 1000 to
+400 mm in 20 mm steps (1 s per frame; Camera(512, 512, 800), 200 px window)
+while the surface point it started on drifts up to ~150 px from the image
+centre and the camera yaws up to 10 degrees.  For each sequence three runs:
+
+* ``virtual``: :class:`looming.fixation.VideoLoomingEstimator` tracks the
+  point and warps each frame by ``K R K^-1`` so that it sits on the optical
+  axis (the method of issue 6);
+* ``plain``: the same tracker, the window cut at the tracked point in the
+  original frame (no virtual rotation);
+* ``centred``: the perfect gimbal, a camera turned each frame so the point is
+  exactly at the principal point (rendered so; no tracking, no warp).
+
+Ground truth: the instantaneous looming ``-(dR/dt)/R`` (eq. 1) at the frame
+time of the range along the ray through the point's true projection
+(:class:`looming.video.FreeCameraScene`).  The figure is the median relative
+error over the valid frames of all sequences, pooled.
+
+Run::
+
+    .venv/bin/python benchmarks/video_free_camera.py                 # robust (if installed) and paper
+    .venv/bin/python benchmarks/video_free_camera.py --methods paper,ecc_affine --textures blobs
+    .venv/bin/python benchmarks/video_free_camera.py --methods 'paper:use_image_slant_rate=False'
+    .venv/bin/python benchmarks/video_free_camera.py --json results/video_free_camera.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+from looming import LoomingEstimator, available_methods
+from looming.fixation import VideoLoomingEstimator
+from looming.video import FreeCameraScene
+
+# (label, scene keywords): drift up to ~150 px, yaw up to 10 degrees
+MOTIONS = [
+    ("yaw10", dict(yaw_deg=10.0)),
+    ("heading7", dict(heading_deg=7.0)),
+    ("heading3.5 left+yaw5 slant30", dict(heading_deg=3.5, drift_dir_deg=180.0, yaw_deg=5.0, slant_deg=30.0, tilt_deg=90.0)),
+    ("heading6 down, yaw-5 slant45", dict(heading_deg=6.0, drift_dir_deg=90.0, yaw_deg=-5.0, slant_deg=45.0, tilt_deg=0.0)),
+]
+ROI_PX = 440  # render only this square around the point (the tracker and the window stay inside)
+
+
+def parse_method(spec: str) -> tuple[str, dict]:
+    """``name`` or ``name:key=value,key=value`` (values as Python literals)."""
+    import ast
+
+    name, _, rest = spec.partition(":")
+    opts = {}
+    for item in filter(None, rest.split(";")):
+        k, _, v = item.partition("=")
+        opts[k.strip()] = ast.literal_eval(v.strip())
+    return name, opts
+
+
+def run_sequence(frames: list, centred: list, camera, spec: str) -> dict:
+    method, opts = parse_method(spec)
+    x0 = frames[0].point_xy
+    runs = {
+        "virtual": VideoLoomingEstimator(camera, 200, method, fixation=x0, virtual_fixation=True, **opts),
+        "plain": VideoLoomingEstimator(camera, 200, method, fixation=x0, virtual_fixation=False, **opts),
+    }
+    errs: dict[str, list[float]] = {k: [] for k in ("virtual", "plain", "centred")}
+    n_valid = {k: 0 for k in errs}
+    track_err = []
+    for f in frames:
+        for name, est in runs.items():
+            e = est.update(f.image, f.t_s)
+            if name == "virtual":
+                xy = est.fixation_xy
+                track_err.append(math.hypot(xy[0] - f.point_xy[0], xy[1] - f.point_xy[1]) if xy else math.nan)
+            if e.valid:
+                n_valid[name] += 1
+                errs[name].append(abs(e.looming_per_s - f.looming_true_per_s) / f.looming_true_per_s)
+    c = LoomingEstimator(camera, 200, method, **opts)
+    for f in centred:
+        e = c.update(f.image, f.t_s)
+        if e.valid:
+            n_valid["centred"] += 1
+            errs["centred"].append(abs(e.looming_per_s - f.looming_true_per_s) / f.looming_true_per_s)
+    drift = max(math.hypot(f.point_xy[0] - camera.cx, f.point_xy[1] - camera.cy) for f in frames)
+    return {
+        "errors": errs,
+        "valid_fraction": {k: v / (len(frames) - 1) for k, v in n_valid.items()},
+        "max_drift_px": drift,
+        "max_track_err_px": float(np.nanmax(track_err)),
+        "lost_frames": int(np.sum(np.isnan(track_err))),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    default_methods = [m for m in ("robust", "paper") if m in available_methods()]
+    ap.add_argument("--methods", default=",".join(default_methods),
+                    help="comma-separated; a method may take options: 'paper:use_image_slant_rate=False;average=3'")
+    ap.add_argument("--textures", default="blobs,gravel,brick")
+    ap.add_argument("--json", default=None, help="write the figures to this JSON file")
+    args = ap.parse_args(argv)
+    methods = [m for m in args.methods.split(",") if m]
+    textures = [t for t in args.textures.split(",") if t]
+    out: dict = {"methods": {}, "textures": textures, "motions": [m[0] for m in MOTIONS]}
+    print(f"{'method':<12} {'texture':<8} {'motion':<30} {'drift':>6} {'track':>6} {'virtual':>8} {'plain':>8} {'centred':>8}")
+    pooled = {m: {"virtual": [], "plain": [], "centred": []} for m in methods}
+    rows: dict[str, list] = {m: [] for m in methods}
+    t0 = time.time()
+    for tex in textures:
+        for label, kw in MOTIONS:
+            scene = FreeCameraScene(texture=tex, roi_px=ROI_PX, **kw)
+            frames = list(scene.frames())
+            centred = list(FreeCameraScene(texture=tex, roi_px=ROI_PX, fixate=True, **kw).frames())
+            for method in methods:
+                r = run_sequence(frames, centred, scene.camera, method)
+                med = {k: float(np.median(v)) if v else math.nan for k, v in r["errors"].items()}
+                for k in pooled[method]:
+                    pooled[method][k] += r["errors"][k]
+                rows[method].append({"texture": tex, "motion": label, **{f"median_rel_err_{k}": v for k, v in med.items()},
+                                     **{k: r[k] for k in ("valid_fraction", "max_drift_px", "max_track_err_px", "lost_frames")}})
+                print(f"{method:<12} {tex:<8} {label:<30} {r['max_drift_px']:>5.0f}px {r['max_track_err_px']:>5.2f}px "
+                      f"{100 * med['virtual']:>7.1f}% {100 * med['plain']:>7.1f}% {100 * med['centred']:>7.1f}%", flush=True)
+    for method in methods:
+        summ = {k: float(np.median(v)) if v else None for k, v in pooled[method].items()}
+        print(f"{method:<12} {'ALL':<8} {'median rel. error, pooled':<30} {'':>6} {'':>6} "
+              f"{100 * summ['virtual']:>7.1f}% {100 * summ['plain']:>7.1f}% {100 * summ['centred']:>7.1f}%")
+        out["methods"][method] = {"median_rel_err": summ, "sequences": rows[method]}
+    print(f"({time.time() - t0:.0f} s)")
+    if args.json:
+        from looming.io import atomic_write_json
+
+        atomic_write_json(args.json, out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
