@@ -1,0 +1,232 @@
+"""Knobs of the closed loop, each component in its own frozen dataclass.
+
+Defaults are the benchmark's (``benchmarks/sim_benchmark.py``): a 7 m course,
+a vehicle at 0.5 m/s, a 320 x 240 camera with a 40 degree vertical field of
+view (focal length 330 px), a 48 px measuring window.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from ..types import LoomingError
+from .world import WorldConfig
+
+__all__ = [
+    "VehicleConfig",
+    "CameraConfig",
+    "HeadConfig",
+    "PerceptionConfig",
+    "ControllerConfig",
+    "SimConfig",
+    "PERCEPTION_MODES",
+]
+
+PERCEPTION_MODES = ("measured", "oracle", "none")
+
+
+def _positive(obj: Any, *names: str) -> None:
+    for n in names:
+        v = getattr(obj, n)
+        if not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise LoomingError(f"{n} must be a positive number, got {v!r}")
+
+
+@dataclass(frozen=True)
+class VehicleConfig:
+    """The six-degree-of-freedom vehicle (a sphere for collisions).
+
+    Attributes
+    ----------
+    radius_m : float
+        Collision radius.
+    height_m : float
+        Flying height of the camera centre above the floor.
+    cruise_speed_m_s : float
+        Forward speed the controller commands.
+    max_speed_m_s : float
+        Bound on each linear velocity component of the commanded twist.
+    max_rate_rad_s : float
+        Bound on each angular velocity component of the commanded twist.
+    """
+
+    radius_m: float = 0.2
+    height_m: float = 0.6
+    cruise_speed_m_s: float = 0.5
+    max_speed_m_s: float = 1.0
+    max_rate_rad_s: float = 1.5
+
+    def __post_init__(self) -> None:
+        _positive(self, "radius_m", "height_m", "cruise_speed_m_s", "max_speed_m_s", "max_rate_rad_s")
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The head camera: image size and vertical field of view."""
+
+    width_px: int = 320
+    height_px: int = 240
+    fovy_deg: float = 40.0
+
+    def __post_init__(self) -> None:
+        for n in ("width_px", "height_px"):
+            v = getattr(self, n)
+            if not isinstance(v, int) or v < 32 or v > 4096:
+                raise LoomingError(f"{n} must be an integer in [32, 4096], got {v!r}")
+        if not 5.0 <= self.fovy_deg <= 120.0:
+            raise LoomingError(f"fovy_deg must be in [5, 120], got {self.fovy_deg!r}")
+
+    @property
+    def focal_px(self) -> float:
+        """Focal length in pixels, ``(height / 2) / tan(fovy / 2)``."""
+        return (self.height_px / 2.0) / math.tan(math.radians(self.fovy_deg) / 2.0)
+
+
+@dataclass(frozen=True)
+class HeadConfig:
+    """The pan-tilt head: a continuous horizontal scan, brief fixations.
+
+    Attributes
+    ----------
+    scan_amplitude_rad : float
+        The scan sweeps the pan angle over ``[-a, a]`` about the vehicle's heading.
+    scan_rate_rad_s : float
+        Pan speed while scanning.
+    tilt_rad : float
+        Fixed upward tilt: it keeps the horizon out of the central window.
+    fixation_frames : int
+        Perception frames per fixation.
+    """
+
+    scan_amplitude_rad: float = math.radians(45.0)
+    scan_rate_rad_s: float = math.radians(110.0)
+    tilt_rad: float = math.radians(9.0)
+    fixation_frames: int = 6
+
+    def __post_init__(self) -> None:
+        _positive(self, "scan_amplitude_rad", "scan_rate_rad_s")
+        if not isinstance(self.fixation_frames, int) or self.fixation_frames < 2:
+            raise LoomingError(f"fixation_frames must be an integer >= 2, got {self.fixation_frames!r}")
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    """Detection, tracking and looming from the camera images.
+
+    Attributes
+    ----------
+    mode : str
+        ``"measured"`` (from the images), ``"oracle"`` (true looming and bearing
+        from the simulator) or ``"none"`` (no obstacles are seen).
+    method : str or None
+        Looming method of :class:`looming.LoomingEstimator`; None picks
+        ``"robust"`` when available, else ``"paper"``.
+    method_options : dict
+        Options passed to the method.
+    window_px : int
+        Side of the measuring window.
+    edge_threshold : float
+        Sobel magnitude (unit step = 1) above which a pixel is an edge.
+    detect_edge_fraction : float
+        A central window whose edge fraction exceeds this is part of an obstacle.
+    min_width_px : int
+        Textured image regions narrower than this are not fixated (too far to matter).
+    paint_min_brightness : float
+        Columns darker than this (the grey background, grazing-lit silhouettes)
+        do not belong to a tracked obstacle.
+    revisit_s : float
+        An obstacle fixated less than this long ago is not fixated again (inhibition of return).
+    sense_range_m : float
+        Oracle only: the distance up to which obstacles in the scanned sector are seen.
+    perceive_every : int
+        Perception (render and measure) runs on every ``perceive_every``-th step.
+    """
+
+    mode: str = "measured"
+    method: str | None = None
+    method_options: dict[str, Any] = field(default_factory=dict)
+    window_px: int = 48
+    edge_threshold: float = 0.12
+    detect_edge_fraction: float = 0.03
+    min_width_px: int = 30
+    paint_min_brightness: float = 0.7
+    revisit_s: float = 1.0
+    sense_range_m: float = 4.5
+    perceive_every: int = 1
+
+    def __post_init__(self) -> None:
+        if self.mode not in PERCEPTION_MODES:
+            raise LoomingError(f"perception must be one of {', '.join(PERCEPTION_MODES)}, got {self.mode!r}")
+        if not isinstance(self.window_px, int) or self.window_px < 16:
+            raise LoomingError(f"window_px must be an integer >= 16, got {self.window_px!r}")
+        if not isinstance(self.perceive_every, int) or self.perceive_every < 1:
+            raise LoomingError(f"perceive_every must be an integer >= 1, got {self.perceive_every!r}")
+        _positive(self, "edge_threshold", "detect_edge_fraction", "sense_range_m", "revisit_s")
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The threat rule (section 5 of the paper).
+
+    Attributes
+    ----------
+    looming_threshold_per_s : float
+        An obstacle whose looming exceeds this becomes a threat.
+    clearance_m : float
+        Free space kept between the vehicle's surface and a threat's.
+    lookahead_m : float
+        Length of the straight path along which each candidate heading is checked.
+    heading_gain_per_s : float
+        Yaw rate per radian of heading error.
+    attitude_gain_per_s : float
+        Roll/pitch/height hold gain.
+    forget_behind_m : float
+        An obstacle this far behind the vehicle (along the direction to the goal,
+        beyond its radius) is passed and forgotten.
+    """
+
+    looming_threshold_per_s: float = 0.16
+    clearance_m: float = 0.3
+    lookahead_m: float = 3.0
+    heading_gain_per_s: float = 2.5
+    attitude_gain_per_s: float = 2.0
+    forget_behind_m: float = 0.5
+
+    def __post_init__(self) -> None:
+        _positive(self, "looming_threshold_per_s", "lookahead_m", "heading_gain_per_s", "attitude_gain_per_s", "forget_behind_m")
+        if not math.isfinite(self.clearance_m) or self.clearance_m < 0:
+            raise LoomingError(f"clearance_m must be >= 0, got {self.clearance_m!r}")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Everything an episode needs.
+
+    Attributes
+    ----------
+    dt_s : float
+        Control (and simulation) step.
+    time_limit_s : float
+        An episode not at the goal by then is truncated.
+    """
+
+    world: WorldConfig = WorldConfig()
+    vehicle: VehicleConfig = VehicleConfig()
+    camera: CameraConfig = CameraConfig()
+    head: HeadConfig = HeadConfig()
+    perception: PerceptionConfig = PerceptionConfig()
+    controller: ControllerConfig = ControllerConfig()
+    dt_s: float = 0.05
+    time_limit_s: float = 40.0
+
+    def __post_init__(self) -> None:
+        _positive(self, "dt_s", "time_limit_s")
+        if self.perception.window_px > min(self.camera.width_px, self.camera.height_px) // 2:
+            raise LoomingError(
+                f"window_px={self.perception.window_px} is too large for a {self.camera.width_px} x {self.camera.height_px} image"
+            )
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)

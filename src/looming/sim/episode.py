@@ -1,0 +1,314 @@
+"""One episode of the closed loop: perceive, decide, move; metrics at the end.
+
+:class:`ClosedLoop` is the stateful shell shared by :func:`run_episode` (the
+paper's controller drives) and :class:`looming.sim.env.LoomingAvoidanceEnv`
+(a user's policy drives).  Each step: perception on every
+``perceive_every``-th step (measured: render the camera and run the scanning
+head; oracle: read the simulator; none: nothing), then the twist is held
+for ``dt_s``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import numpy as np
+
+from ..types import LoomingError
+from .config import SimConfig
+from .controller import ControlDecision, ThreatController, twist_command
+from .perception import MeasuredPerception, NoPerception, OraclePerception, Sighting
+from .simulator import CourseSim
+from .vehicle import matrix_from_quat, roll_pitch_from_quat, yaw_from_quat
+from .world import World, generate_world
+
+__all__ = ["ClosedLoop", "EpisodeResult", "run_episode", "summarize_episodes"]
+
+
+@dataclass(frozen=True)
+class EpisodeResult:
+    """Metrics of one episode (and, for plots, its trajectory).
+
+    Attributes
+    ----------
+    reached_goal, collided : bool
+    min_clearance_m : float
+        Least free space between the vehicle's sphere and any cylinder (negative: overlap).
+    path_ratio : float
+        Path length over the straight start-to-goal distance.
+    time_s : float
+        Simulated time until the goal, a collision or the time limit.
+    n_fixations : int
+        Fixations made (measured) or distinct cylinders sensed (oracle).
+    steps_per_s : float
+        Simulation steps per wall-clock second (perception included).
+    """
+
+    seed: int | None
+    perception: str
+    method: str
+    n_obstacles: int
+    moving: bool
+    reached_goal: bool
+    collided: bool
+    min_clearance_m: float
+    path_length_m: float
+    path_ratio: float
+    time_s: float
+    steps: int
+    n_fixations: int
+    n_sightings: int
+    wall_s: float
+    steps_per_s: float
+    trajectory: np.ndarray = field(repr=False, compare=False, default_factory=lambda: np.zeros((0, 4)))
+    sightings: tuple[dict[str, Any], ...] = field(repr=False, compare=False, default=())
+    world: World | None = field(repr=False, compare=False, default=None)
+
+    @property
+    def outcome(self) -> str:
+        return "goal" if self.reached_goal else ("collision" if self.collided else "timeout")
+
+    def to_dict(self, trajectory: bool = False) -> dict[str, Any]:
+        d = {k: v for k, v in asdict(self).items() if k not in ("trajectory", "sightings", "world")}
+        d["outcome"] = self.outcome
+        if trajectory:
+            d["trajectory"] = self.trajectory.tolist()
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+class ClosedLoop:
+    """World + simulator + perception + threat controller, stepped by :meth:`step`.
+
+    Parameters
+    ----------
+    config : SimConfig
+    world : World, optional
+        The course; drawn from ``seed`` with ``config.world`` when omitted.
+    seed : int, optional
+        Seed of the course.
+    frame_hook : callable, optional
+        Called as ``frame_hook(loop, rgb)`` with every rendered camera image
+        (when given, every step is rendered, e.g. for a video).
+    """
+
+    def __init__(self, config: SimConfig = SimConfig(), world: World | None = None, seed: int | None = None, frame_hook: Callable[["ClosedLoop", np.ndarray], None] | None = None) -> None:
+        self.config = config
+        self.seed = seed
+        self.world = world if world is not None else generate_world(config.world, seed)
+        self.sim = CourseSim(self.world, config.vehicle, config.camera)
+        mode = config.perception.mode
+        if mode == "measured":
+            self.perception: Any = MeasuredPerception(config.camera, config.head, config.perception)
+            self.method = self.perception.method
+        elif mode == "oracle":
+            self.perception = OraclePerception(config.head, config.perception)
+            self.method = "oracle"
+        else:
+            self.perception = NoPerception(config.head)
+            self.method = "none"
+        self.controller = ThreatController(config.controller, config.vehicle)
+        self.frame_hook = frame_hook
+        self.reset()
+
+    # ------------------------------------------------------------------
+    def reset(self) -> None:
+        self.sim.reset()
+        self.perception.reset()
+        self.controller.reset()
+        self.sim.set_head(0.0, self.config.head.tilt_rad)
+        self.steps = 0
+        self.path_length_m = 0.0
+        self.min_clearance_m = math.inf
+        self.collided = False
+        self.reached_goal = False
+        self.vel_world = np.zeros(3)
+        self.speed_m_s = self.config.vehicle.cruise_speed_m_s
+        self.sightings: list[Sighting] = []
+        self.seen_ids: set[int] = set()
+        self.decision: ControlDecision | None = None
+        self.last_rgb: np.ndarray | None = None
+        self._traj = [(0.0, *self.sim.pos_m[:2], yaw_from_quat(self.sim.quat))]
+        self._update_clearance()
+
+    @property
+    def t_s(self) -> float:
+        return self.sim.t_s
+
+    @property
+    def yaw_rad(self) -> float:
+        return yaw_from_quat(self.sim.quat)
+
+    @property
+    def goal_xy(self) -> np.ndarray:
+        return np.asarray(self.world.goal_xy_m, float)
+
+    @property
+    def done(self) -> bool:
+        return self.collided or self.reached_goal
+
+    def _update_clearance(self) -> None:
+        c = self.sim.clearances_m()
+        if c.size:
+            self.min_clearance_m = min(self.min_clearance_m, float(c.min()))
+            if float(c.min()) < 0.0:
+                self.collided = True
+        if float(np.linalg.norm(self.sim.pos_m[:2] - self.goal_xy)) <= self.world.goal_radius_m:
+            self.reached_goal = True
+
+    # ------------------------------------------------------------------
+    def perceive(self) -> list[Sighting]:
+        """Run perception if this step is a perception step; add sightings to the threat map."""
+        cfg = self.config
+        every = cfg.perception.perceive_every
+        new: list[Sighting] = []
+        render = self.frame_hook is not None or cfg.perception.mode == "measured"
+        if self.steps % every == 0:
+            rgb = self.sim.render() if render else None
+            self.last_rgb = rgb
+            dt = cfg.dt_s * every
+            cam_xy = self.sim.camera_pose()[0][:2]
+            yaw = self.yaw_rad
+            if cfg.perception.mode == "measured":
+                pan, s = self.perception.frame(rgb, self.t_s, yaw, dt)
+                new = [s] if s is not None else []
+            elif cfg.perception.mode == "oracle":
+                w = self.world
+                vels = np.array([c.velocity_m_s for c in w.cylinders]).reshape(-1, 2)
+                centers = self.sim.cylinder_centers_m()
+                pan, new = self.perception.observe(self.t_s, yaw, cam_xy, self.vel_world[:2], centers, vels, w.radii_m, dt)
+            else:
+                pan = self.perception.scanner.advance(dt)
+            for s in new:
+                tr = self.controller.map.add(s, cam_xy, self.speed_m_s, yaw)
+                if tr is not None:
+                    self.seen_ids.add(tr.id)
+            self.sightings.extend(new)
+            if self.frame_hook is not None and rgb is not None:
+                self.frame_hook(self, rgb)
+            self.sim.set_head(pan, cfg.head.tilt_rad)
+        elif self.frame_hook is not None:
+            rgb = self.sim.render()
+            self.last_rgb = rgb
+            self.frame_hook(self, rgb)
+        return new
+
+    def control(self) -> np.ndarray:
+        """The paper's controller: the twist for this step."""
+        d = self.controller.decide(self.sim.pos_m[:2], self.yaw_rad, self.goal_xy, self.speed_m_s)
+        self.decision = d
+        roll, pitch = roll_pitch_from_quat(self.sim.quat)
+        return twist_command(self.sim.pos_m, self.yaw_rad, roll, pitch, d.heading_rad, d.speed_m_s, self.config.vehicle, self.config.controller)
+
+    def advance(self, twist_body: np.ndarray) -> None:
+        """Hold ``twist_body`` for one step; update the metrics."""
+        v = self.config.vehicle
+        tw = np.asarray(twist_body, dtype=float).copy()
+        tw[:3] = np.clip(tw[:3], -v.max_speed_m_s, v.max_speed_m_s)
+        tw[3:] = np.clip(tw[3:], -v.max_rate_rad_s, v.max_rate_rad_s)
+        p0 = self.sim.pos_m.copy()
+        self.sim.step(tw, self.config.dt_s, tilt_rad=self.config.head.tilt_rad)
+        self.vel_world = (self.sim.pos_m - p0) / self.config.dt_s
+        self.speed_m_s = float(max(0.0, tw[0]))
+        self.path_length_m += float(np.linalg.norm(self.sim.pos_m[:2] - p0[:2]))
+        self.steps += 1
+        self._traj.append((self.t_s, *self.sim.pos_m[:2], self.yaw_rad))
+        self._update_clearance()
+
+    def step(self, twist_body: np.ndarray | None = None) -> None:
+        """Perceive, then move with ``twist_body`` (the paper's controller when None)."""
+        self.perceive()
+        self.advance(self.control() if twist_body is None else twist_body)
+
+    @property
+    def n_fixations(self) -> int:
+        return int(getattr(self.perception, "n_fixations", 0)) if self.config.perception.mode == "measured" else len(self.seen_ids)
+
+    def result(self, wall_s: float) -> EpisodeResult:
+        w = self.world
+        straight = float(np.linalg.norm(np.subtract(w.goal_xy_m, w.start_xy_m))) - w.goal_radius_m
+        return EpisodeResult(
+            seed=self.seed,
+            perception=self.config.perception.mode,
+            method=self.method,
+            n_obstacles=len(w.cylinders),
+            moving=any(c.velocity_m_s != (0.0, 0.0) for c in w.cylinders),
+            reached_goal=self.reached_goal,
+            collided=self.collided,
+            min_clearance_m=float(self.min_clearance_m),
+            path_length_m=self.path_length_m,
+            path_ratio=self.path_length_m / straight if straight > 0 else math.nan,
+            time_s=self.t_s,
+            steps=self.steps,
+            n_fixations=self.n_fixations,
+            n_sightings=len(self.sightings),
+            wall_s=wall_s,
+            steps_per_s=self.steps / wall_s if wall_s > 0 else math.nan,
+            trajectory=np.array(self._traj),
+            sightings=tuple(s.to_dict() for s in self.sightings),
+            world=w,
+        )
+
+    def close(self) -> None:
+        self.sim.close()
+
+
+def run_episode(
+    config: SimConfig = SimConfig(),
+    seed: int | None = None,
+    world: World | None = None,
+    video_path: str | Path | None = None,
+    plot_path: str | Path | None = None,
+) -> EpisodeResult:
+    """Run one episode with the paper's controller until the goal, a collision or the time limit.
+
+    ``video_path`` writes the camera view with the window and looming drawn on
+    it (the paper's fig. 16); ``plot_path`` the top view (fig. 17).
+    """
+    writer = None
+    hook = None
+    if video_path is not None:
+        from .plots import VideoWriter
+
+        writer = VideoWriter(video_path, config.camera.width_px, config.camera.height_px, fps=1.0 / config.dt_s)
+        hook = writer.hook
+    loop = ClosedLoop(config, world=world, seed=seed, frame_hook=hook)
+    n_max = int(math.ceil(config.time_limit_s / config.dt_s))
+    t0 = time.perf_counter()
+    try:
+        while loop.steps < n_max and not loop.done:
+            loop.step()
+        wall = time.perf_counter() - t0
+        res = loop.result(wall)
+    finally:
+        loop.close()
+        if writer is not None:
+            writer.close()
+    if plot_path is not None:
+        from .plots import plot_topview
+
+        plot_topview([res], plot_path)
+    return res
+
+
+def summarize_episodes(results: list[EpisodeResult]) -> dict[str, Any]:
+    """The ``looming simulate --json`` figures."""
+    n = len(results)
+    succ = sum(r.reached_goal for r in results)
+    coll = sum(r.collided for r in results)
+    steps = sum(r.steps for r in results)
+    wall = sum(r.wall_s for r in results)
+    clear = [r.min_clearance_m for r in results if math.isfinite(r.min_clearance_m)]
+    ratios = [r.path_ratio for r in results if r.reached_goal and math.isfinite(r.path_ratio)]
+    return {
+        "episodes": n,
+        "successes": int(succ),
+        "collisions": int(coll),
+        "success_rate": succ / n if n else None,
+        "min_clearance_m": float(min(clear)) if clear else None,
+        "mean_path_ratio": float(np.mean(ratios)) if ratios else None,
+        "steps_per_s": steps / wall if wall > 0 else None,
+    }

@@ -1,0 +1,79 @@
+"""Batches of seeded episodes and the one-episode demo.
+
+Used by ``looming simulate``, ``benchmarks/sim_benchmark.py`` and ``looming demo``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+from pathlib import Path
+from typing import Any, Callable, Iterator
+
+from ..io import ensure_dir
+from ..types import LoomingError
+from .config import PerceptionConfig, SimConfig
+from .episode import EpisodeResult, run_episode, summarize_episodes
+
+__all__ = ["parse_obstacles", "episode_configs", "run_episodes", "run_demo_episode"]
+
+
+def parse_obstacles(spec: str | int) -> tuple[int, int]:
+    """``"5"`` -> (5, 5); ``"3-7"`` -> (3, 7)."""
+    if isinstance(spec, int):
+        lo = hi = spec
+    else:
+        m = re.fullmatch(r"\s*(\d+)\s*(?:-\s*(\d+)\s*)?", str(spec))
+        if m is None:
+            raise LoomingError(f"--obstacles must be a count like 5 or a range like 3-7, got {spec!r}")
+        lo = int(m.group(1))
+        hi = int(m.group(2)) if m.group(2) else lo
+    if lo < 0 or hi < lo:
+        raise LoomingError(f"--obstacles range must be 0 <= low <= high, got {spec!r}")
+    if hi > 40:
+        raise LoomingError(f"--obstacles {hi} is more than the course holds (at most 40)")
+    return lo, hi
+
+
+def episode_configs(base: SimConfig, episodes: int, seed: int, obstacles: tuple[int, int]) -> Iterator[tuple[int, SimConfig]]:
+    """``(seed_i, config_i)`` of episode ``i``: seed ``seed + i`` and
+    ``obstacles[0] + i mod (range)`` cylinders (so every count is run equally often)."""
+    if episodes < 1:
+        raise LoomingError(f"--episodes must be >= 1, got {episodes}")
+    lo, hi = obstacles
+    for i in range(episodes):
+        k = lo + i % (hi - lo + 1)
+        yield seed + i, dataclasses.replace(base, world=dataclasses.replace(base.world, n_obstacles=k))
+
+
+def run_episodes(
+    base: SimConfig,
+    episodes: int = 10,
+    seed: int = 0,
+    obstacles: tuple[int, int] = (3, 7),
+    on_episode: Callable[[EpisodeResult], None] | None = None,
+) -> tuple[list[EpisodeResult], dict[str, Any]]:
+    """Run seeded episodes; returns the results and :func:`summarize_episodes` of them."""
+    results = []
+    for s, cfg in episode_configs(base, episodes, seed, obstacles):
+        r = run_episode(cfg, seed=s)
+        results.append(r)
+        if on_episode is not None:
+            on_episode(r)
+    return results, summarize_episodes(results)
+
+
+def run_demo_episode(out_dir: str | Path, seed: int = 3, n_obstacles: int = 5, method: str | None = None) -> dict[str, Any]:
+    """One short seeded episode with measured perception; writes ``sim_topview.png``
+    into ``out_dir`` and returns its metrics (with ``"plot"``: the PNG's path).
+
+    Takes about 10 to 30 s on two cores (software rendering).
+    """
+    out = ensure_dir(out_dir)
+    cfg = SimConfig(perception=PerceptionConfig(mode="measured", method=method))
+    cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, n_obstacles=n_obstacles))
+    plot = out / "sim_topview.png"
+    r = run_episode(cfg, seed=seed, plot_path=plot)
+    d = r.to_dict()
+    d["plot"] = str(plot)
+    return d
