@@ -1,0 +1,965 @@
+"""Robust looming from the texture's spectrum over scales and directions (``method="robust"``).
+
+The paper counts thresholded Sobel primitives in a window.  On real,
+multi-scale surfaces the count stops following the ``R^2`` law of eq. (11):
+as the camera approaches, finer subtexture crosses the fixed threshold
+(``NOTES.md``; the paper names these "subtextures" as its main error source).
+This module measures the texture density at *every* scale and direction at
+once and never thresholds.
+
+Density across scales and directions
+------------------------------------
+The window ``I`` (side ``N`` px) around the fixation point is weighted by a
+Hann window ``w`` (so that texels entering or leaving it fade in and out
+instead of jumping) after subtracting its weighted mean, and its power
+spectrum ``P(omega) = |F[w (I - mean)]|^2`` is sampled on a log-polar grid
+``Q(u, phi) = ln P(e^u, phi)``: ``e^u`` is the spatial frequency in cycles per
+window, ``phi`` the direction of the wave vector in the image.  ``P`` in the
+band ``[e^u, e^{u+du}]`` and direction ``[phi, phi+dphi]`` is the energy of
+the texture at that scale and orientation, the same quantity as a
+``sigma^2``-normalised directional gradient energy at ``sigma ~ N/(2 pi e^u)``
+summed over a ``du``-wide octave band, but computed for all scales by one FFT.
+
+Only the band of wavelengths ``[min_wavelength_px, max_wavelength_frac * N]``
+is used: finer scales are fixed in the image by the camera's blur and the
+pixel grid (they do not move when the surface does), coarser ones by the
+window itself.
+
+Why the spectrum shifts by the log of the range ratio
+-----------------------------------------------------
+If frame ``b`` is frame ``a`` magnified by ``m`` about the fixation point
+(``b(x) = a(x/m)``), its spectrum is ``P_b(omega) = m^2 P_a(m omega)``, i.e.
+
+.. math:: Q_b(u, \\phi) = Q_a(u + \\ln m, \\phi) + c
+
+a pure shift along ``u`` by ``ln m = ln(R_a / R_b)`` for a fronto-parallel
+surface, whatever the texture's scales are: every scale moves by the same
+amount, so subtexture that appears is simply more of the spectrum entering the
+band at its fine end.  ``c`` absorbs a change in brightness gain; an offset only
+changes the (removed) mean; a shift of the window moves the phase, not ``P``;
+a roll of the camera about its optical axis shifts ``Q`` along ``phi``.
+Because the window is fixed in the image, it sees a slightly smaller surface
+patch in ``b``, with the Hann weighting the two spectra stay strongly
+correlated, so their fine structure (not only the smooth mean profile, which
+is nearly featureless on fractal textures such as sand or gravel) fixes the
+shift.
+
+A general local affine change ``x_b = (I + E) x_a`` with ``E = s0 I + [[p, q],
+[q, -p]]`` plus a small rotation ``rho`` moves the log-polar spectrum, to first
+order in ``p, q, rho``, as
+
+.. math::
+    Q_b(u, \\phi) = Q_a\\big(u + s_0 + p\\cos 2\\phi + q \\sin 2\\phi,\\;
+                           \\phi - \\rho - p \\sin 2\\phi + q \\cos 2\\phi\\big) + c
+
+and :func:`match_spectra` fits ``(s0, p, q, rho, c)`` by Gauss-Newton.  The
+directional log-magnification ``s(phi) = s0 + p cos 2phi + q sin 2phi`` is the
+ellipse of directional densities of ``NOTES.md`` (in its log, linearised
+form) for the *change* between two frames.
+
+Slant and tilt from one frame
+-----------------------------
+Under the local affine model an isotropic surface texture seen at slant
+``theta`` and tilt ``tau`` is compressed by ``cos(theta)`` along the tilt:
+``P_img(omega) = P_s(|A^T omega|)`` with ``A = (f/R) diag(cos theta, 1)`` in
+tilt-aligned axes.  The orientation tensor of the spectrum
+
+.. math:: T = \\int P(\\omega) \\, \\hat\\omega \\hat\\omega^T \\, d^2\\omega
+
+then has eigenvalues in the ratio ``lambda_min / lambda_max = cos(theta)``
+exactly, *whatever the radial profile of P* (substitute ``nu = A^T omega``;
+the angular integral of ``a^2 cos^2 / (a^2 cos^2 + b^2 sin^2)`` is
+``a / (a + b)``), with the eigenvector of ``lambda_max`` along the tilt.  This
+is the structure tensor summed over all ``sigma^2``-normalised scales (that
+sum weights every frequency equally), i.e. the regional form of eq. (17),
+``cos(theta) = D_min / D_max``.
+
+Looming
+-------
+With ``A`` as above, the linear magnification is ``f/R`` across the tilt and
+``f cos(theta)/R`` along it, so the mean log-magnification (half the log of
+the area magnification) between two frames is
+
+.. math:: s_0 = \\ln\\frac{R_a}{R_b} + \\frac12 \\ln\\frac{\\cos\\theta_b}{\\cos\\theta_a}
+
+and the log range ratio is ``ell = s0 - 1/2 ln(cos theta_b / cos theta_a)``.
+Differentiated, this is the corrected eq. (13),
+``L = -1/2 dln(gamma)/dt + 1/2 tan(theta) dtheta/dt``.  ``dtheta/dt`` comes from
+the caller (gyro/encoder) when given, else from the image: the across-tilt
+strain ``s0 - (p cos 2 tau + q sin 2 tau)`` is the slant-independent range term
+(``D_min`` of ``NOTES.md``), for which ``L = -d ln(D_min)/dt``.
+
+Temporal fusion (causal)
+------------------------
+Each new frame is matched against the last ``history`` frames, giving
+``ell_j = ln(R_{k-j}/R_k)`` over baselines ``x_j = t_k - t_{k-j}``.  For a
+constant closing speed ``R_{k-j} = R_k + v x_j`` exactly, so
+
+.. math:: e^{\\ell_j} - 1 = L_k \\, x_j
+
+and a least-squares line through the origin gives the *instantaneous*
+looming at the newest frame with no lag for constant speed (a linear fit of
+``ln R`` would lag half its span, about 2.5 % per frame at 400 mm in 20 mm
+steps).  If the speed changes, the estimate follows with an effective delay
+of ``sum(x_j^3) / (2 sum(x_j^2))`` frames: 1.67 frames for ``history=4``.
+
+References
+----------
+.. [1] The paper, eqs. (1), (11)-(17) (as corrected in ``NOTES.md``).
+.. [2] B. S. Reddy, B. N. Chatterji, "An FFT-based technique for translation,
+   rotation, and scale-invariant image registration", IEEE TIP 5(8), 1996
+   (log-polar magnitude spectra).
+.. [3] T. Lindeberg, J. Garding, "Shape-adapted smoothing in estimation of 3-D
+   shape cues from affine deformations of local 2-D brightness structure",
+   Image and Vision Computing 15, 1997 (second-moment slant and tilt).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import asdict, dataclass, fields
+from functools import lru_cache
+from typing import Any
+
+import cv2
+import numpy as np
+
+from .geometry import Camera
+from .image import to_gray_float, window_bounds
+from .types import LoomingError, LoomingEstimate, ScaleEstimate
+
+__all__ = [
+    "RobustConfig",
+    "LogPolarSpectrum",
+    "SpectralMatch",
+    "SpectralSlant",
+    "window_spectrum",
+    "spectral_slant",
+    "match_spectra",
+    "looming_from_log_range_ratios",
+    "relative_scale",
+    "RobustMethod",
+]
+
+
+@dataclass(frozen=True)
+class RobustConfig:
+    """Knobs of the robust method (defaults are the ones the benchmarks use).
+
+    Attributes
+    ----------
+    min_wavelength_px : float
+        Finest wavelength used (px).  Finer scales are fixed by the camera's
+        blur and the pixel grid; 4 px keeps the pixel's box blur below 20 %.
+    max_wavelength_frac : float
+        Coarsest wavelength as a fraction of the window side (0.1: a 200 px
+        window uses wavelengths up to 20 px).  Coarser scales span only a few
+        DFT cells, where the fixed window's own spectral spread pins the
+        shift toward 0 (with 0.25 the shifts came out 5-10 % short).
+    n_log_radius : int
+        Log-polar samples along ``u = ln(frequency)`` over the band.
+    n_orient : int
+        Directions over ``[0, pi)``.
+    dft_pad : float
+        DFT side as a multiple of the window side (> 1 leaves room for a
+        window enlarged by the expected magnification).
+    history : int
+        Number of past frames each new frame is matched against (temporal
+        fusion, see the module docstring; delay 1.67 frames for 4).
+    iterations : int
+        Gauss-Newton iterations per match.
+    min_contrast : float
+        Minimum RMS contrast in the band, relative to the mean brightness,
+        for the window to count as textured.
+    max_fine_ratio : float
+        A window whose spectral energy at wavelengths finer than
+        ``min_wavelength_px`` exceeds this multiple of the band's energy is
+        taken as pixel noise (white noise: about 4.3; the suite's textures at
+        1000 mm: below 0.2).
+    min_match_corr : float
+        Minimum correlation between the matched log-spectra of two frames.
+    use_image_slant_rate : bool
+        Without an external slant rate, take ``dtheta/dt`` from the image
+        (across-tilt strain); False takes ``dtheta/dt = 0``.
+    slant_frames : int
+        Number of recent slant estimates averaged (each carried forward by the
+        encoder's rate when given) for the reported slant.
+    strain_noise : float
+        Anisotropic strain (``hypot(p, q)``, log units over the baseline)
+        below which the surface is taken as not turning when no external
+        slant rate is given.
+    min_motion_slant_change_rad : float
+        With an external slant rate, the slant is measured from motion (the
+        anisotropic strain against the known slant change, independent of
+        the texture's isotropy) when the slant changes by at least this much
+        over the baseline; otherwise from the texture.
+    """
+
+    min_wavelength_px: float = 4.0
+    max_wavelength_frac: float = 0.1
+    n_log_radius: int = 32
+    n_orient: int = 32
+    dft_pad: float = 1.28
+    history: int = 4
+    iterations: int = 4
+    min_contrast: float = 0.01
+    max_fine_ratio: float = 1.0
+    min_match_corr: float = 0.3
+    use_image_slant_rate: bool = True
+    slant_frames: int = 5
+    strain_noise: float = 0.002
+    min_motion_slant_change_rad: float = 0.03
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.min_wavelength_px) and self.min_wavelength_px >= 2.0):
+            raise LoomingError(f"min_wavelength_px must be >= 2, got {self.min_wavelength_px!r}")
+        if not (0.0 < self.max_wavelength_frac <= 0.5):
+            raise LoomingError(f"max_wavelength_frac must be in (0, 0.5], got {self.max_wavelength_frac!r}")
+        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("history", 1), ("iterations", 1), ("slant_frames", 1)):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < lo:
+                raise LoomingError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if self.n_orient % 4:
+            raise LoomingError(f"n_orient must be a multiple of 4, got {self.n_orient!r}")
+        if not (1.0 <= self.dft_pad <= 2.0):
+            raise LoomingError(f"dft_pad must be in [1, 2], got {self.dft_pad!r}")
+
+    @staticmethod
+    def from_options(options: dict[str, Any]) -> "RobustConfig":
+        names = {f.name for f in fields(RobustConfig)}
+        bad = sorted(set(options) - names)
+        if bad:
+            raise LoomingError(f"unknown option(s) for method 'robust': {', '.join(bad)}; known: {', '.join(sorted(names))}")
+        return RobustConfig(**options)
+
+
+# ---------------------------------------------------------------------------
+# Log-polar spectrum of one window
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Grid:
+    """Precomputed sampling geometry for one window size and config."""
+
+    n: int
+    dft: int
+    u: np.ndarray  # (n_u_ext,) ln(cycles per window)
+    phi: np.ndarray  # (n_orient,) rad
+    du: float
+    band: slice  # rows of u inside the band
+    pool: Any  # scipy.sparse (n_orient * n_u_ext, dft * dft // 2): DFT power -> log-polar samples
+    band_mask: np.ndarray  # (dft * dft // 2,) 1 on the band's cells
+    low_mask: np.ndarray  # 1 on the cells up to the band's finest frequency
+    area_w: np.ndarray  # (n_orient, n_u_ext): d^2 omega per sample (k^2 du dphi)
+    cos2: np.ndarray  # (n_orient, 1)
+    sin2: np.ndarray
+
+
+@lru_cache(maxsize=16)
+def _grid(n: int, min_wavelength_px: float, max_wavelength_frac: float, n_log_radius: int, n_orient: int, pad: float) -> _Grid:
+    """Log-polar grid for an ``n`` px window; frequencies in cycles per ``n`` px, DFT of side ``dft``.
+
+    Each log-polar sample is a normalised, triangle-weighted average of the DFT
+    cells around it, the triangle being ``du`` (``dphi``) wide or one cell,
+    whichever is wider: fine frequencies are pooled over many cells (no
+    aliasing of the spectrum's fine structure), coarse ones interpolated.
+    """
+    from scipy import sparse
+
+    dft = 2 * (cv2.getOptimalDFTSize(int(math.ceil(pad * n / 2))))
+    k_hi = n / min_wavelength_px
+    k_lo = 1.0 / max_wavelength_frac
+    if k_hi <= k_lo * 1.5:
+        raise LoomingError(f"a {n} px window is too small for wavelengths {min_wavelength_px} px to {max_wavelength_frac * n:.1f} px")
+    u_lo, u_hi = math.log(k_lo), math.log(k_hi)
+    du = (u_hi - u_lo) / (n_log_radius - 1)
+    # Margin of samples each side so that shifted look-ups stay on the grid.
+    margin = int(math.ceil(0.3 / du))
+    u_min = max(u_lo - margin * du, math.log(1.0))
+    m_lo = int(round((u_lo - u_min) / du))
+    u_max = min(u_hi + margin * du, math.log(0.45 * n))
+    m_hi = int(round((u_max - u_hi) / du))
+    u = u_lo + du * np.arange(-m_lo, n_log_radius + m_hi)
+    dphi = np.pi / n_orient
+    phi = np.arange(n_orient) * dphi
+    # DFT cells of the half plane kx in [0, dft/2) (P is symmetric), layout of _half_power, in cycles per n px.
+    f = np.fft.fftfreq(dft) * dft
+    ky, kx = np.meshgrid(f, np.arange(dft // 2), indexing="ij")
+    kr = np.hypot(kx, ky) * (n / dft)
+    cell_w = n / dft  # one DFT cell in cycles per n px
+    sel = np.flatnonzero((kr.ravel() > math.exp(u[0]) * 0.7) & (kr.ravel() < math.exp(u[-1]) * 1.3))
+    kc = kr.ravel()[sel]
+    pc = np.arctan2(ky.ravel()[sel], kx.ravel()[sel]) % np.pi
+    lc = np.log(kc)
+    rows, cols, vals = [], [], []
+    for i, ui in enumerate(u):
+        wu_r = np.maximum(du, cell_w / math.exp(ui))
+        tu = 1.0 - np.abs(lc - ui) / wu_r
+        near = np.flatnonzero(tu > 0)
+        if near.size == 0:
+            continue
+        wp = max(dphi, cell_w / math.exp(ui))
+        for j, pj in enumerate(phi):
+            dp = np.abs((pc[near] - pj + np.pi / 2) % np.pi - np.pi / 2)
+            tp = 1.0 - dp / wp
+            ok = tp > 0
+            w = tu[near][ok] * tp[ok]
+            if w.size == 0:
+                continue
+            rows.append(np.full(w.size, j * u.size + i))
+            cols.append(sel[near][ok])
+            vals.append(w / w.sum())
+    pool = sparse.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_orient * u.size, dft * (dft // 2))
+    )
+    area_w = np.broadcast_to(np.exp(2 * u) * du * dphi, (n_orient, u.size)).copy()
+    krf = kr.ravel()
+    band_mask = ((krf >= k_lo) & (krf <= k_hi)).astype(np.float32)
+    low_mask = (krf <= k_hi).astype(np.float32)
+    return _Grid(
+        n=n, dft=dft, u=u, phi=phi, du=du, band=slice(m_lo, m_lo + n_log_radius), pool=pool,
+        band_mask=band_mask, low_mask=low_mask,
+        area_w=area_w, cos2=np.cos(2 * phi)[:, None], sin2=np.sin(2 * phi)[:, None],
+    )
+
+
+def _half_power(z: np.ndarray) -> np.ndarray:
+    """``|DFT(z)|^2`` on the half plane ``kx = 0 .. d/2 - 1`` (all ``ky``), from OpenCV's packed real DFT.
+
+    ``z`` is real, ``d x d`` with ``d`` even.  In the packed (CCS) layout the
+    columns ``2 kx - 1, 2 kx`` hold ``Re, Im`` of column ``kx`` for
+    ``0 < kx < d/2``; column 0 packs the real-input column transform the same
+    way along its rows.
+    """
+    d = z.shape[0]
+    a = cv2.dft(z)
+    p = np.empty((d, d // 2), np.float32)
+    c = np.ascontiguousarray(a[:, 1 : d - 1]).view(np.complex64)
+    p[:, 1:] = (c * c.conj()).real
+    c0 = a[:, 0] * a[:, 0]
+    h = d // 2
+    col = np.empty(d, np.float32)
+    col[0] = c0[0]
+    col[h] = c0[d - 1]
+    col[1:h] = c0[1 : d - 1 : 2] + c0[2 : d - 1 : 2]
+    col[h + 1 :] = col[h - 1 : 0 : -1]
+    p[:, 0] = col
+    return p
+
+
+def _hann(dft: int, size_px: float, offset_xy: tuple[float, float]) -> np.ndarray:
+    """Separable Hann window of (real) side ``size_px`` centred at ``offset_xy`` from the crop centre."""
+    i = np.arange(dft) - (dft - 1) / 2.0
+    hx = np.cos(np.clip((i - offset_xy[0]) * (np.pi / size_px), -np.pi / 2, np.pi / 2)) ** 2
+    hy = np.cos(np.clip((i - offset_xy[1]) * (np.pi / size_px), -np.pi / 2, np.pi / 2)) ** 2
+    return np.outer(hy, hx).astype(np.float32)
+
+
+@dataclass(frozen=True)
+class LogPolarSpectrum:
+    """The log-polar power spectrum of one window and its texture diagnostics.
+
+    Attributes
+    ----------
+    q : ndarray (n_orient, n_u)
+        ``ln P`` on the grid (``u`` along axis 1, ``phi`` along axis 0),
+        normalised so that its band mean is 0.
+    power : ndarray (n_orient, n_u)
+        ``P / mean brightness^2`` on the grid.
+    grid : _Grid
+    window_scale : float
+        The Hann window's side is ``window_scale * n`` px.
+    contrast : float
+        RMS contrast of the window in the band, relative to its mean brightness.
+    fine_ratio : float
+        Spectral energy at wavelengths finer than the band over the band's
+        energy (white noise: about 4; rendered and natural textures: < 0.3).
+    valid : bool
+    reason : str
+    """
+
+    q: np.ndarray
+    power: np.ndarray
+    grid: _Grid
+    window_scale: float
+    contrast: float
+    fine_ratio: float
+    valid: bool
+    reason: str = ""
+
+
+def window_spectrum(
+    gray: np.ndarray, center_xy: tuple[float, float], window_px: int, config: RobustConfig = RobustConfig(), window_scale: float = 1.0
+) -> LogPolarSpectrum:
+    """Hann-weighted power spectrum around ``center_xy``, sampled on a log-polar grid.
+
+    The Hann window has side ``window_scale * window_px`` and is centred on
+    ``center_xy`` to the sub-pixel; frequencies are counted in cycles per
+    ``window_px`` whatever ``window_scale`` is, so that a window enlarged by
+    the magnification ``m`` between two frames sees the same surface patch
+    as the unscaled window of the earlier frame and the two spectra differ
+    by the pure shift ``ln m`` along ``u`` (no bias from texels entering the
+    fixed window).
+
+    Parameters
+    ----------
+    gray : ndarray (H, W)
+        Grey frame (float, >= 0).
+    center_xy : (float, float)
+        Fixation point in pixels.
+    window_px : int
+        Nominal window side (px).
+    config : RobustConfig
+    window_scale : float
+        In ``(0.5, dft / window_px]``.
+
+    Returns
+    -------
+    LogPolarSpectrum
+        ``valid=False`` with a reason for a window that leaves the image, is
+        not finite, is (nearly) constant, or whose spectrum is white like noise.
+    """
+    grid = _grid(int(window_px), float(config.min_wavelength_px), float(config.max_wavelength_frac), int(config.n_log_radius), int(config.n_orient), float(config.dft_pad))
+    empty = np.zeros((grid.phi.size, grid.u.size))
+    d = grid.dft
+    ws = float(window_scale)
+    if not (0.5 <= ws <= d / window_px):
+        raise ValueError(f"window_scale must be in [0.5, {d / window_px:.3f}], got {window_scale!r}")
+    side = int(min(d, math.ceil(ws * window_px) + 2))
+    b = window_bounds(gray.shape[:2], center_xy, side)
+    if b is None:
+        return LogPolarSpectrum(empty, empty, grid, ws, 0.0, math.nan, False, "window leaves the image")
+    x0, y0, x1, y1 = b
+    crop = np.asarray(gray[y0:y1, x0:x1], dtype=np.float32)
+    if not np.all(np.isfinite(crop)):
+        return LogPolarSpectrum(empty, empty, grid, ws, 0.0, math.nan, False, "window holds NaN or infinite pixels")
+    # crop centre relative to the fixation point
+    off = (center_xy[0] - (x0 + (side - 1) / 2.0), center_xy[1] - (y0 + (side - 1) / 2.0))
+    hann = _hann(side, ws * window_px, off)
+    wsum = float(hann.sum())
+    mean = float((crop * hann).sum() / wsum)
+    if not mean > 1e-6:
+        return LogPolarSpectrum(empty, empty, grid, ws, 0.0, math.nan, False, "window is black (mean brightness 0)")
+    z = np.zeros((d, d), np.float32)
+    p0 = (d - side) // 2
+    z[p0 : p0 + side, p0 : p0 + side] = (crop - np.float32(mean)) * hann
+    pw = _half_power(z).ravel()
+    samp = (grid.pool @ pw).reshape(grid.phi.size, grid.u.size)
+    e_band = float(pw @ grid.band_mask)
+    fine_ratio = (float(pw.sum()) - float(pw @ grid.low_mask)) / e_band if e_band > 0 else math.inf
+    # Normalise: power per unit window area (so that enlarging the window does not change the level) / mean^2.
+    samp = samp.astype(np.float64) / (mean * mean * float((hann**2).sum()))
+    band = samp[:, grid.band]
+    # Parseval: sum over DFT cells of |F|^2 / (d^2 sum w^2) is the weighted variance.
+    var_band = float(2.0 * (band * grid.area_w[:, grid.band]).sum() / (d * d))
+    contrast = math.sqrt(max(var_band, 0.0))
+    floor = 1e-12 + 1e-6 * float(band.mean())
+    q = np.log(samp + floor)
+    q = q - float(q[:, grid.band].mean())
+    if not contrast >= config.min_contrast:
+        return LogPolarSpectrum(q, samp, grid, ws, contrast, fine_ratio, False, f"too little texture in the window (contrast {contrast:.4f} < {config.min_contrast})")
+    if not fine_ratio <= config.max_fine_ratio:
+        return LogPolarSpectrum(
+            q, samp, grid, ws, contrast, fine_ratio, False,
+            f"window looks like pixel noise (energy finer than {config.min_wavelength_px:g} px is {fine_ratio:.2f} x the band's > {config.max_fine_ratio})",
+        )
+    return LogPolarSpectrum(q, samp, grid, ws, contrast, fine_ratio, True)
+
+
+# ---------------------------------------------------------------------------
+# Slant and tilt from one spectrum
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SpectralSlant:
+    """Slant (rad), tilt (rad, in ``[0, pi)``: image direction of the depth gradient),
+    and the minimum and maximum of the directional scale ellipse ``|B e_phi|^2``."""
+
+    slant_rad: float
+    tilt_rad: float
+    lambda_min: float
+    lambda_max: float
+    valid: bool
+    reason: str = ""
+
+
+def spectral_slant(spec: LogPolarSpectrum, iterations: int = 4) -> SpectralSlant:
+    r"""Slant and tilt from the directional scales of one spectrum (eqs. 15-17, all directions).
+
+    For an isotropic surface texture under the local affine model
+    ``P(omega) = P_s(|B omega|)`` with ``B = (f/R) diag(cos theta, 1)`` in
+    tilt-aligned axes, so the radial log-spectrum along direction ``phi`` is
+    one profile shifted by ``h(phi) = ln|B e_phi|``, where
+
+    .. math:: e^{2 h(\phi)} = |B e_\phi|^2 = \alpha + \beta\cos 2\phi + \gamma \sin 2\phi
+
+    is the (dual) ellipse of ``NOTES.md``: its minimum ``alpha - r`` lies along
+    the tilt and its maximum ``alpha + r`` across it (``r = hypot(beta,
+    gamma)``), and ``cos^2 theta = (alpha - r) / (alpha + r)`` (eq. 17: the ratio
+    of the across- and along-tilt directional densities ``D_min / D_max``).
+    The shifts ``h(phi)`` are found by aligning every direction's profile to
+    their common mean by Gauss-Newton (no per-direction level, so that the
+    level carries the shift on power-law textures), regularised by the
+    three-parameter ellipse after every step.  Unlike energy moments, this
+    is not biased when part of the spectrum leaves the band.
+    """
+    nan = math.nan
+    if not spec.valid:
+        return SpectralSlant(nan, nan, nan, nan, False, spec.reason)
+    g = spec.grid
+    ub = g.u[g.band]
+    shape = (g.phi.size, ub.size)
+    uu = np.broadcast_to(ub[None, :], shape)
+    pp = np.broadcast_to(g.phi[:, None], shape)
+    A = np.stack([np.ones(g.phi.size), g.cos2[:, 0], g.sin2[:, 0]], axis=1)
+    h = np.zeros(g.phi.size)
+    coef = np.array([1.0, 0.0, 0.0])
+    for _ in range(max(1, iterations)):
+        val, _, _, inside = _sample(spec, uu + h[:, None], pp)
+        w = inside.astype(float)
+        f = (val * w).sum(axis=0) / np.maximum(w.sum(axis=0), 1e-9)
+        fg = np.empty_like(f)
+        fg[1:-1] = (f[2:] - f[:-2]) / (2 * g.du)
+        fg[0], fg[-1] = (f[1] - f[0]) / g.du, (f[-1] - f[-2]) / g.du
+        num = (fg[None, :] * (val - f[None, :]) * w).sum(axis=1)
+        den = (fg[None, :] ** 2 * w).sum(axis=1)
+        e = np.where(den > 0, num / np.maximum(den, 1e-12), 0.0)
+        h_true = -(h - e)  # h converges to -h_true (+ a constant)
+        h_true -= h_true.mean()
+        coef, *_ = np.linalg.lstsq(A, np.exp(2 * h_true), rcond=None)
+        fit = A @ coef
+        if not np.all(fit > 0):
+            return SpectralSlant(nan, nan, nan, nan, False, "directional scales do not fit an ellipse")
+        h = 0.5 * np.log(fit)
+        h = -(h - h.mean())
+    alpha, beta, gamma = (float(c) for c in coef)
+    r = min(math.hypot(beta, gamma), 0.999999 * alpha)
+    lmin, lmax = alpha - r, alpha + r
+    theta = math.acos(math.sqrt(max(lmin, 0.0) / lmax))
+    tilt = (0.5 * math.atan2(-gamma, -beta)) % math.pi
+    return SpectralSlant(theta, tilt, lmin, lmax, True)
+
+
+# ---------------------------------------------------------------------------
+# Matching two spectra
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SpectralMatch:
+    """Change from spectrum a to spectrum b.
+
+    Attributes
+    ----------
+    log_scale : float
+        ``s0``: mean log linear magnification from a to b (``ln m``; > 0 approaching).
+    strain_p, strain_q : float
+        Anisotropic log-magnification: ``s(phi) = s0 + p cos 2phi + q sin 2phi``
+        along image direction ``phi``.
+    rotation_rad : float
+        Image rotation from a to b.
+    gain : float
+        ``c``: change of ``ln P`` (twice the log brightness-gain ratio).
+    corr : float
+        Correlation of the matched log-spectra over the band.
+    valid : bool
+    reason : str
+    """
+
+    log_scale: float
+    strain_p: float
+    strain_q: float
+    rotation_rad: float
+    gain: float
+    corr: float
+    valid: bool
+    reason: str = ""
+
+    def directional_log_scale(self, phi_rad: float) -> float:
+        """Log magnification along image direction ``phi_rad``."""
+        return self.log_scale + self.strain_p * math.cos(2 * phi_rad) + self.strain_q * math.sin(2 * phi_rad)
+
+
+def _sample(spec: LogPolarSpectrum, uu: np.ndarray, pp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Bilinear samples of ``Q`` and the exact u- and phi-derivatives of the bilinear
+    interpolant at (uu, pp); phi periodic (pi).  (Exact derivatives matter: with
+    approximate ones Gauss-Newton converges to a point that is not the least-squares fit.)
+
+    Returns values, d/du, d/dphi and a mask of the samples inside the u-range."""
+    q, g = spec.q, spec.grid
+    n_o, n_u = q.shape
+    dphi = math.pi / n_o
+    x = (uu - g.u[0]) / g.du
+    y = (pp / dphi) % n_o
+    inside = (x >= 0) & (x <= n_u - 1)
+    x = np.clip(x, 0, n_u - 1 - 1e-9)
+    x0 = x.astype(np.intp)
+    y0 = y.astype(np.intp)
+    fx, fy = x - x0, y - y0
+    x1 = x0 + 1
+    y1 = y0 + 1
+    y1[y1 == n_o] = 0
+    y0[y0 == n_o] = 0
+    a, b, c, d = q[y0, x0], q[y0, x1], q[y1, x0], q[y1, x1]
+    ba, dc = b - a, d - c
+    top = a + ba * fx
+    bot = c + dc * fx
+    val = top + (bot - top) * fy
+    gu = (ba + (dc - ba) * fy) / g.du
+    gp = (bot - top) / dphi
+    return val, gu, gp, inside
+
+
+def match_spectra(
+    spec_a: LogPolarSpectrum,
+    spec_b: LogPolarSpectrum,
+    init_log_scale: float = 0.0,
+    init_rotation_rad: float = 0.0,
+    iterations: int = 4,
+    anisotropic: bool = True,
+) -> SpectralMatch:
+    """Fit ``Q_b(u, phi) = Q_a(u + s(phi), phi - rho - p sin 2phi + q cos 2phi) + c`` by Gauss-Newton.
+
+    ``s(phi) = s0 + p cos 2phi + q sin 2phi`` (module docstring).  The residual
+    is taken over the band of b where the warped sample of a stays on a's grid.
+
+    Parameters
+    ----------
+    spec_a, spec_b : LogPolarSpectrum
+        Spectra of windows of the same size and config.
+    init_log_scale, init_rotation_rad : float
+        Starting point (e.g. the prediction from the previous frames).
+    iterations : int
+        Gauss-Newton steps.
+    anisotropic : bool
+        Fit ``p`` and ``q`` (else only ``s0``, ``rho`` and ``c``).
+    """
+    nan = math.nan
+    if not (spec_a.valid and spec_b.valid):
+        return SpectralMatch(nan, nan, nan, nan, nan, nan, False, spec_a.reason or spec_b.reason)
+    g = spec_b.grid
+    if spec_a.grid is not g and spec_a.q.shape != spec_b.q.shape:
+        raise ValueError("spectra of different window sizes or configs")
+    qb = spec_b.q[:, g.band]
+    ub = np.broadcast_to(g.u[g.band][None, :], qb.shape)
+    ph = np.broadcast_to(g.phi[:, None], qb.shape)
+    c2, s2 = np.broadcast_to(g.cos2, qb.shape), np.broadcast_to(g.sin2, qb.shape)
+    s0, p, q_, rho, c = float(init_log_scale), 0.0, 0.0, float(init_rotation_rad), 0.0
+    corr = nan
+    for it in range(max(1, iterations)):
+        su = s0 + p * c2 + q_ * s2
+        sp = -rho - p * s2 + q_ * c2
+        val, gu, gp, inside = _sample(spec_a, ub + su, ph + sp)
+        m = inside.ravel()
+        if m.sum() < 0.3 * m.size:
+            return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "spectra do not overlap (scale change too large)")
+        r = (qb - val - c).ravel()[m]
+        gu_, gp_ = gu.ravel()[m], gp.ravel()[m]
+        c2m, s2m = c2.ravel()[m], s2.ravel()[m]
+        cols = [gu_, -gp_, np.ones_like(gu_)]
+        if anisotropic:
+            cols += [gu_ * c2m - gp_ * s2m, gu_ * s2m + gp_ * c2m]
+        J = np.stack(cols, axis=1)
+        delta, *_ = np.linalg.lstsq(J, r, rcond=None)
+        s0 += float(delta[0])
+        rho += float(delta[1])
+        c += float(delta[2])
+        if anisotropic:
+            p += float(delta[3])
+            q_ += float(delta[4])
+        if abs(s0 - init_log_scale) > 1.2:
+            return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "scale match diverged")
+    # correlation at the final parameters
+    su = s0 + p * c2 + q_ * s2
+    sp = -rho - p * s2 + q_ * c2
+    val, _, _, inside = _sample(spec_a, ub + su, ph + sp)
+    a_, b_ = val[inside], qb[inside]
+    a_, b_ = a_ - a_.mean(), b_ - b_.mean()
+    den = math.sqrt(float((a_ * a_).sum() * (b_ * b_).sum()))
+    corr = float((a_ * b_).sum() / den) if den > 0 else 0.0
+    return SpectralMatch(s0, p, q_, rho, c, corr, True)
+
+
+# ---------------------------------------------------------------------------
+# Temporal fusion
+# ---------------------------------------------------------------------------
+
+
+def looming_from_log_range_ratios(baselines_s: np.ndarray, log_range_ratios: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """Instantaneous looming at the newest frame from ``ell_j = ln(R_{k-j}/R_k)``.
+
+    For a constant closing speed ``R_{k-j} = R_k (1 + L_k x_j)`` exactly, so
+
+    .. math:: L_k = \\frac{\\sum_j w_j x_j (e^{\\ell_j} - 1)}{\\sum_j w_j x_j^2}
+
+    (least squares through the origin), with ``x_j = t_k - t_{k-j} > 0``.
+    """
+    x = np.asarray(baselines_s, dtype=float)
+    y = np.expm1(np.asarray(log_range_ratios, dtype=float))
+    w = np.ones_like(x) if weights is None else np.asarray(weights, dtype=float)
+    den = float((w * x * x).sum())
+    if not den > 0:
+        return math.nan
+    return float((w * x * y).sum() / den)
+
+
+def _coarse_scale_rotation(spec_a: LogPolarSpectrum, spec_b: LogPolarSpectrum, max_log_scale: float = 0.8) -> tuple[float, float]:
+    """Exhaustive search of ``(s0, rho)`` maximising the correlation of the log-polar spectra.
+
+    Shifts along ``u`` are tried every half sample up to ``max_log_scale``;
+    all ``n_orient`` circular shifts along ``phi`` at once by FFT.
+    """
+    g = spec_b.grid
+    qb = spec_b.q[:, g.band]
+    qb = qb - qb.mean()
+    fb = np.fft.rfft(qb, axis=0)
+    ub = g.u[g.band]
+    best = (-np.inf, 0.0, 0.0)
+    n_o = g.phi.size
+    for s in np.arange(-max_log_scale, max_log_scale + 1e-9, 0.5 * g.du):
+        x = (ub + s - g.u[0]) / g.du
+        ok = (x >= 0) & (x <= g.u.size - 1)
+        if ok.sum() < 0.5 * ub.size:
+            continue
+        xi = np.clip(x[ok], 0, g.u.size - 1 - 1e-9)
+        x0 = np.floor(xi).astype(np.intp)
+        fx = xi - x0
+        qa = spec_a.q[:, x0] * (1 - fx) + spec_a.q[:, np.minimum(x0 + 1, g.u.size - 1)] * fx
+        qa = qa - qa.mean()
+        qbb = qb[:, ok] - qb[:, ok].mean()
+        # circular cross-correlation along phi: c[r] = sum qa[i - r] qb[i]
+        cc = np.fft.irfft(np.conj(np.fft.rfft(qa, axis=0)) * np.fft.rfft(qbb, axis=0), n=n_o, axis=0).sum(axis=1)
+        den = math.sqrt(float((qa * qa).sum() * (qbb * qbb).sum())) or 1.0
+        r = int(np.argmax(cc))
+        if cc[r] / den > best[0]:
+            best = (cc[r] / den, float(s), r * math.pi / n_o)
+    del fb
+    rho = best[2] if best[2] <= math.pi / 2 else best[2] - math.pi
+    return best[1], rho
+
+
+def relative_scale(
+    frame_a: np.ndarray,
+    frame_b: np.ndarray,
+    camera: Camera,
+    fixation_a_xy: tuple[float, float] | None = None,
+    fixation_b_xy: tuple[float, float] | None = None,
+    method: str = "robust",
+    *,
+    window_px: int = 200,
+    **options: Any,
+) -> ScaleEstimate:
+    """Linear magnification of the fixated surface patch from frame a to frame b.
+
+    Above 1 when b is closer (approaching).  No correspondence: the two
+    windows' log-polar power spectra are registered (module docstring), first
+    by an exhaustive search over scale and rotation, then by Gauss-Newton
+    with the larger-scale frame's window enlarged by the estimated
+    magnification so that both windows see the same surface patch; twice.
+
+    Parameters
+    ----------
+    frame_a, frame_b : ndarray
+        Grey or colour frames of the camera's size.
+    camera : Camera
+    fixation_a_xy, fixation_b_xy : (float, float), optional
+        Fixation points (the principal point by default).
+    method : str
+        Only ``"robust"``.
+    window_px : int
+        Window side in pixels (the window enlarged by up to 2 must fit in the frame).
+    **options
+        :class:`RobustConfig` fields.
+
+    Returns
+    -------
+    ScaleEstimate
+        ``valid=False`` with a reason for untextured or non-finite windows,
+        windows that do not match, or a magnification outside ``[0.5, 2]``.
+    """
+    if method != "robust":
+        raise LoomingError(f"relative_scale supports method='robust' only, got {method!r}")
+    if not isinstance(camera, Camera):
+        raise LoomingError(f"camera must be a looming.Camera, got {type(camera).__name__}")
+    cfg = RobustConfig.from_options({"dft_pad": 2.0, **options})
+    ga, gb = to_gray_float(frame_a), to_gray_float(frame_b)
+    for name, g in (("frame_a", ga), ("frame_b", gb)):
+        if g.shape != camera.shape:
+            raise LoomingError(f"{name} is {g.shape[1]} x {g.shape[0]} but the camera is {camera.width} x {camera.height}")
+    fa = camera.principal_point if fixation_a_xy is None else (float(fixation_a_xy[0]), float(fixation_a_xy[1]))
+    fb = camera.principal_point if fixation_b_xy is None else (float(fixation_b_xy[0]), float(fixation_b_xy[1]))
+    sa = window_spectrum(ga, fa, window_px, cfg)
+    sb = window_spectrum(gb, fb, window_px, cfg)
+    for name, s in (("frame a", sa), ("frame b", sb)):
+        if not s.valid:
+            return ScaleEstimate(math.nan, False, f"{name}: {s.reason}")
+    s0, rho = _coarse_scale_rotation(sa, sb)
+    wmax = sa.grid.dft / window_px - 1e-6
+    m = None
+    for _ in range(2):
+        ms = min(max(math.exp(s0), 1.0 / wmax), wmax)
+        if ms >= 1.0:  # b is magnified: enlarge b's window to see a's patch
+            a_, b_ = sa, window_spectrum(gb, fb, window_px, cfg, ms)
+            m = match_spectra(a_, b_, s0, rho, iterations=max(cfg.iterations, 5))
+            s0n, rhon = m.log_scale, m.rotation_rad
+        else:  # a is magnified relative to b: enlarge a's window
+            a_, b_ = sb, window_spectrum(ga, fa, window_px, cfg, 1.0 / ms)
+            m = match_spectra(a_, b_, -s0, -rho, iterations=max(cfg.iterations, 5))
+            s0n, rhon = -m.log_scale, -m.rotation_rad
+        if not m.valid:
+            return ScaleEstimate(math.nan, False, m.reason)
+        s0, rho = s0n, rhon
+    scale = math.exp(s0)
+    if m.corr < cfg.min_match_corr:
+        return ScaleEstimate(scale, False, f"the two windows do not match (correlation {m.corr:.2f} < {cfg.min_match_corr})")
+    # 0.5..2 is the range the method is built and tested for; 3 % of slack keeps a
+    # true 2.0 whose estimate comes out at 2.002 valid.
+    if not 0.5 / 1.03 <= scale <= 2.0 * 1.03:
+        return ScaleEstimate(scale, False, f"magnification {scale:.3f} is outside the valid range 0.5..2")
+    conf = float(np.clip((m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr), 0.0, 1.0))
+    return ScaleEstimate(scale, True, "", conf)
+
+
+# ---------------------------------------------------------------------------
+# Streaming method
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class _Past:
+    t_s: float
+    spec: LogPolarSpectrum
+    slant_rad: float
+    tilt_rad: float
+    slant_rate_rad_s: float | None
+    motion_slant_rad: float = math.nan
+
+
+def _cos(theta: float) -> float:
+    return math.cos(theta) if math.isfinite(theta) else 1.0
+
+
+class RobustMethod:
+    """``method="robust"``: log-polar spectral scale matching with causal fusion.
+
+    A thin stateful shell around :func:`window_spectrum`,
+    :func:`spectral_slant`, :func:`match_spectra` and
+    :func:`looming_from_log_range_ratios`.  Each frame costs two spectra (its
+    own, stored for later frames, and one with the window enlarged by the
+    predicted magnification since the oldest stored frame) and one match.
+
+    Parameters
+    ----------
+    camera : Camera
+    window_px : int
+    config : RobustConfig, optional
+    **options
+        :class:`RobustConfig` fields, when ``config`` is not given.
+    """
+
+    name = "robust"
+
+    def __init__(self, camera: Camera, window_px: int, config: RobustConfig | None = None, **options: Any) -> None:
+        if config is None:
+            config = RobustConfig.from_options(options)
+        elif options:
+            raise LoomingError("give either config or options for method 'robust', not both")
+        self.camera, self.window_px, self.config = camera, int(window_px), config
+        _grid(self.window_px, float(config.min_wavelength_px), float(config.max_wavelength_frac), int(config.n_log_radius), int(config.n_orient), float(config.dft_pad))
+        self.reset()
+
+    def reset(self) -> None:
+        self._hist: deque[_Past] = deque(maxlen=self.config.history)
+        self._looming: float = math.nan
+
+    def _fused_slant(self, t_s: float, slant_rad: float, motion_slant_rad: float, rate: float | None) -> float:
+        """Mean of the recent slants, each carried to ``t_s`` by the external rate when given.
+
+        Uses the slants from motion (rotating surface, encoder rate given) when
+        the current frame has one, else the slants from texture (eq. 17).
+        """
+        past = list(self._hist)[:-1][-(self.config.slant_frames - 1) :] if self.config.slant_frames > 1 else []
+        use_motion = math.isfinite(motion_slant_rad)
+        vals = [motion_slant_rad if use_motion else slant_rad]
+        r = rate if rate is not None else 0.0
+        for p in past:
+            v = p.motion_slant_rad if use_motion else p.slant_rad
+            if math.isfinite(v):
+                vals.append(v + r * (t_s - p.t_s))
+        vals = [v for v in vals if math.isfinite(v)]
+        return float(np.clip(np.mean(vals), 0.0, 1.5)) if vals else math.nan
+
+    def update(self, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], slant_rate_rad_s: float | None) -> LoomingEstimate:
+        cfg, n = self.config, self.window_px
+        spec = window_spectrum(gray, fixation_xy, n, cfg)
+        if not spec.valid:
+            self.reset()
+            return LoomingEstimate.invalid(t_s, spec.reason, self.name, extras={"contrast": spec.contrast})
+        sl = spectral_slant(spec)
+        rate = None if slant_rate_rad_s is None else float(slant_rate_rad_s)
+        slant = self._fused_slant(t_s, sl.slant_rad, math.nan, rate)
+        tilt = sl.tilt_rad
+        extras: dict[str, Any] = {"contrast": spec.contrast, "fine_ratio": spec.fine_ratio, "slant_frame_rad": sl.slant_rad}
+        density = spec.contrast
+        if not self._hist:
+            self._hist.append(_Past(t_s, spec, sl.slant_rad, tilt, rate))
+            return LoomingEstimate.invalid(t_s, "need a second frame", self.name, slant_rad=slant, tilt_rad=tilt, density=density, extras=extras)
+        ref = self._hist[0]
+        x = t_s - ref.t_s
+        wmax = spec.grid.dft / n - 1e-6
+        guesses = [1.0 + self._looming * x] if math.isfinite(self._looming) else [1.0, None]
+        m = None
+        for g in guesses:
+            ms = math.exp(m.log_scale) if g is None else g
+            ms = min(max(ms, 0.6), wmax)
+            spec_b = window_spectrum(gray, fixation_xy, n, cfg, ms) if abs(ms - 1.0) > 1e-3 else spec
+            if not spec_b.valid:  # enlarged window leaves the image: fall back to the plain one
+                spec_b = spec
+                ms = 1.0
+            m = match_spectra(ref.spec, spec_b, math.log(ms), 0.0, cfg.iterations)
+            if not m.valid:
+                break
+        assert m is not None
+        self._hist.append(_Past(t_s, spec, sl.slant_rad, tilt, rate))
+        if not m.valid or m.corr < cfg.min_match_corr:
+            reason = m.reason if not m.valid else f"frames do not match (spectral correlation {m.corr:.2f} < {cfg.min_match_corr})"
+            self._looming = math.nan
+            while len(self._hist) > 1:
+                self._hist.popleft()
+            return LoomingEstimate.invalid(t_s, reason, self.name, slant_rad=slant, tilt_rad=tilt, density=density, extras=extras)
+        # Log range ratio ln(R_ref / R_now): the across-tilt strain (the D_min term, no
+        # foreshortening change), i.e. the corrected eq. (13) in integrated form.
+        r = math.hypot(m.strain_p, m.strain_q)
+        psi = (0.5 * math.atan2(m.strain_q, m.strain_p)) % math.pi  # direction of the largest strain
+        motion_slant = math.nan
+        if rate is not None:
+            # The slant turns by delta over the baseline: the along-tilt strain differs
+            # from the across-tilt one by ln(cos th_now / cos th_ref) ~ -tan(th) delta, whose
+            # sign is known from the encoder, so the across-tilt strain is s0 + sign(rate) r.
+            delta = rate * x
+            ell = m.log_scale + (math.copysign(r, rate) if rate != 0.0 else 0.0)
+            if abs(delta) >= cfg.min_motion_slant_change_rad:
+                motion_slant = float(np.clip(math.atan(2.0 * r / abs(delta)) + 0.5 * delta, 0.0, 1.45))
+                # turning away (delta > 0) compresses along the tilt: the least strain is along it
+                tilt = psi if delta < 0 else (psi + math.pi / 2) % math.pi
+        elif cfg.use_image_slant_rate and r > cfg.strain_noise and math.isfinite(tilt):
+            d_tilt = abs((tilt - psi + math.pi / 2) % math.pi - math.pi / 2)
+            ell = m.log_scale - r if d_tilt < math.pi / 4 else m.log_scale + r
+        else:
+            ell = m.log_scale
+        slant = self._fused_slant(t_s, sl.slant_rad, motion_slant, rate)
+        self._hist[-1] = _Past(t_s, spec, sl.slant_rad, tilt, rate, motion_slant)
+        L = looming_from_log_range_ratios(np.array([x]), np.array([ell]))
+        self._looming = L
+        conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr)
+        conf = float(np.clip(conf_match, 0.0, 1.0) * min(1.0, spec.contrast / (5.0 * cfg.min_contrast)))
+        extras.update({"strain_pq": (round(m.strain_p, 5), round(m.strain_q, 5)), "log_scale": round(m.log_scale, 5), "corr": m.corr, "baseline_s": x, "log_range_ratio": ell, "rotation_rad": m.rotation_rad})
+        dt = t_s - self._hist[-2].t_s
+        return LoomingEstimate(
+            t_s=t_s, looming_per_s=L, slant_rad=slant, tilt_rad=tilt, valid=True, confidence=conf,
+            density=density, log_scale_step=float(math.log1p(L * dt)) if L * dt > -1 else math.nan,
+            method=self.name, extras=extras,
+        )
