@@ -187,7 +187,7 @@ class ControllerConfig:
         beyond its radius) is passed and forgotten.
     """
 
-    looming_threshold_per_s: float = 0.16
+    looming_threshold_per_s: float = 0.13
     clearance_m: float = 0.3
     lookahead_m: float = 3.0
     heading_gain_per_s: float = 2.5

@@ -31,6 +31,7 @@ from ..density import sobel_magnitude
 from ..estimator import LoomingEstimator
 from ..geometry import Camera
 from ..image import to_gray_float
+from ..types import LoomingEstimate
 from ..methods import available_methods
 from .config import CameraConfig, HeadConfig, PerceptionConfig
 
@@ -189,6 +190,7 @@ class MeasuredPerception:
         self.widths: list[float] = []
         self.reasons: list[str] = []
         self.n_fixations = 0
+        self.n_method_failures = 0
         self.last = HeadState(0.0, "scan", (self.camera.cx, self.camera.cy), 0.0)
         self._t_prev = 0.0
 
@@ -237,11 +239,20 @@ class MeasuredPerception:
         self.fix_frames += 1
         self.widths.append(width)
         bearing = self._bearing(yaw_rad, self.scanner.pan_rad, x_t)
-        fully_inside = run[0] <= x_t - half - 2 and x_t + half + 2 <= run[1] and half <= x_t <= cam.width - half - 1
+        # the window may overhang the obstacle by a tenth of its side on each side
+        # (the robust method's Hann weighting makes the overhang count little)
+        slack = 0.1 * cfg.window_px
+        fully_inside = run[0] <= x_t - half + slack and x_t + half - slack <= run[1] and half <= x_t <= cam.width - half - 1
         L = math.nan
         if fully_inside:
             t_est = t_s
-            e = self.estimator.update(rgb, t_est, fixation_xy=(x_t, cam.cy))
+            try:
+                e = self.estimator.update(rgb, t_est, fixation_xy=(x_t, cam.cy))
+            except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+                # a method that fails on one frame must not stop the vehicle; the frame counts as unmeasured
+                self.estimator.reset()
+                e = LoomingEstimate.invalid(t_est, f"{self.method} failed: {type(exc).__name__}: {exc}", self.method)
+                self.n_method_failures += 1
             if e.valid and math.isfinite(e.looming_per_s):
                 L = float(e.looming_per_s)
                 self.loomings.append(L)

@@ -233,11 +233,15 @@ def cylinder_texture(world: World) -> tuple[np.ndarray, float]:
     """The paint: a periodic tile of random black discs on white (as the paper's
     cylinders), ``(uint8 image (T, T), tile side in metres)``.
 
-    The discs have radius ``world.texel_radius_mm``; the tile holds
-    ``TEXTURE_TILE_PX`` pixels of 4 per disc radius.
+    The discs have radius ``world.texel_radius_mm`` and, sparser, half that; the
+    tile holds ``TEXTURE_TILE_PX`` pixels of 4 per big disc radius.
     """
     radius_px = 4.0
     img, _ = make_blobs(TEXTURE_TILE_PX, radius_px, world.texel_fill, world.texture_seed)
+    # a second, finer generation of discs (half the radius) so that the paint has
+    # texture at the scale of the window both far (the big discs) and near (the small)
+    fine, _ = make_blobs(TEXTURE_TILE_PX, radius_px / 2.0, 0.5 * world.texel_fill, world.texture_seed + 1)
+    img = np.minimum(img, fine)
     tile_m = TEXTURE_TILE_PX * world.texel_radius_mm / radius_px / 1000.0
     return (np.clip(img, 0.0, 1.0) * 255.0 + 0.5).astype(np.uint8), tile_m
 
