@@ -24,6 +24,7 @@ Run::
     .venv/bin/python benchmarks/video_free_camera.py --methods paper,ecc_affine --textures blobs
     .venv/bin/python benchmarks/video_free_camera.py --methods 'paper:use_image_slant_rate=False'
     .venv/bin/python benchmarks/video_free_camera.py --json results/video_free_camera.json
+    .venv/bin/python benchmarks/video_free_camera.py --write-video results/free_camera.mp4 --textures brick
 """
 
 from __future__ import annotations
@@ -71,10 +72,12 @@ def run_sequence(frames: list, centred: list, camera, spec: str) -> dict:
     }
     errs: dict[str, list[float]] = {k: [] for k in ("virtual", "plain", "centred")}
     n_valid = {k: 0 for k in errs}
+    series: dict[str, list[float]] = {k: [] for k in errs}  # estimates per frame (NaN when invalid)
     track_err = []
     for f in frames:
         for name, est in runs.items():
             e = est.update(f.image, f.t_s)
+            series[name].append(e.looming_per_s if e.valid else math.nan)
             if name == "virtual":
                 xy = est.fixation_xy
                 track_err.append(math.hypot(xy[0] - f.point_xy[0], xy[1] - f.point_xy[1]) if xy else math.nan)
@@ -84,17 +87,58 @@ def run_sequence(frames: list, centred: list, camera, spec: str) -> dict:
     c = LoomingEstimator(camera, 200, method, **opts)
     for f in centred:
         e = c.update(f.image, f.t_s)
+        series["centred"].append(e.looming_per_s if e.valid else math.nan)
         if e.valid:
             n_valid["centred"] += 1
             errs["centred"].append(abs(e.looming_per_s - f.looming_true_per_s) / f.looming_true_per_s)
     drift = max(math.hypot(f.point_xy[0] - camera.cx, f.point_xy[1] - camera.cy) for f in frames)
     return {
         "errors": errs,
+        "series": {"t_s": [f.t_s for f in frames], "truth": [f.looming_true_per_s for f in frames], **series},
         "valid_fraction": {k: v / (len(frames) - 1) for k, v in n_valid.items()},
         "max_drift_px": drift,
         "max_track_err_px": float(np.nanmax(track_err)),
         "lost_frames": int(np.sum(np.isnan(track_err))),
     }
+
+
+def write_video(path: str, texture: str) -> int:
+    """Render the yaw10 free-camera sequence (full frames, colour-tinted) into an MP4 at 10 frames/s."""
+    import cv2
+
+    from looming.render import to_uint8
+
+    scene = FreeCameraScene(texture=texture, **dict(MOTIONS)["yaw10"])
+    vw = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), 10.0, (scene.camera.width, scene.camera.height))
+    if not vw.isOpened():
+        raise SystemExit(f"cannot write {path}")
+    for f in scene.frames():
+        g = to_uint8(f.image)
+        vw.write(cv2.merge([(g * 0.85).astype(np.uint8), g, g]))
+    vw.release()
+    print(f"{path}: {scene.n_frames} frames at 10 frames/s, focal 800 px; the surface point starts at "
+          f"({scene.point_xy_at(0)[0]:.1f}, {scene.point_xy_at(0)[1]:.1f})")
+    return 0
+
+
+def plot_series(path: str, series: dict, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(series["t_s"], series["truth"], "k-", lw=1.5, label="ground truth")
+    for name, style in (("virtual", "o-"), ("plain", "s--"), ("centred", "^:")):
+        label = {"virtual": "tracked + virtual fixation", "plain": "tracked, window off the axis", "centred": "perfect gimbal"}[name]
+        ax.plot(series["t_s"], series[name], style, ms=3.5, lw=1, label=label)
+    ax.set_xlabel("time (s; 20 mm per frame)")
+    ax.set_ylabel("looming L (1/s)")
+    ax.set_title(title, fontsize=10)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,7 +148,13 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated; a method may take options: 'paper:use_image_slant_rate=False;average=3'")
     ap.add_argument("--textures", default="blobs,gravel,brick")
     ap.add_argument("--json", default=None, help="write the figures to this JSON file")
+    ap.add_argument("--plot", default=None, metavar="PATH.png",
+                    help="plot estimates against the truth for the first texture's yaw10 sequence (first method)")
+    ap.add_argument("--write-video", default=None, metavar="PATH.mp4",
+                    help="only write the first texture's yaw10 sequence as an MP4 (to try `looming estimate` on) and stop")
     args = ap.parse_args(argv)
+    if args.write_video:
+        return write_video(args.write_video, args.textures.split(",")[0])
     methods = [m for m in args.methods.split(",") if m]
     textures = [t for t in args.textures.split(",") if t]
     out: dict = {"methods": {}, "textures": textures, "motions": [m[0] for m in MOTIONS]}
@@ -119,6 +169,8 @@ def main(argv: list[str] | None = None) -> int:
             centred = list(FreeCameraScene(texture=tex, roi_px=ROI_PX, fixate=True, **kw).frames())
             for method in methods:
                 r = run_sequence(frames, centred, scene.camera, method)
+                if args.plot and method == methods[0] and tex == textures[0] and label == MOTIONS[0][0]:
+                    plot_series(args.plot, r["series"], f"{method}, {tex}, free camera yawing 10 deg (point drifts {r['max_drift_px']:.0f} px)")
                 med = {k: float(np.median(v)) if v else math.nan for k, v in r["errors"].items()}
                 for k in pooled[method]:
                     pooled[method][k] += r["errors"][k]
