@@ -176,3 +176,24 @@ def test_virtual_fixation_against_ground_truth(free_camera):
     assert res[True] < 0.03
     assert res[True] < res[False]
     assert abs(res[True] - res["centred"]) < 0.01
+
+
+def test_point_leaving_the_image_is_lost():
+    rng = np.random.default_rng(1)
+    import cv2
+
+    big = cv2.GaussianBlur(rng.random((240, 800)).astype(np.float32), (0, 0), 1.5)
+    tr = FixationTracker((280.0, 120.0))
+    steps = [tr.update(np.ascontiguousarray(big[:, 400 - 15 * i : 720 - 15 * i])) for i in range(6)]
+    # the scene moves 15 px right per frame: the point reaches x = 319 (the last column) at i = 2.6
+    assert [s.valid for s in steps[:3]] == [True] * 3 and steps[2].xy[0] == pytest.approx(310.0, abs=0.3)
+    assert not steps[3].valid and steps[3].reason.startswith("fixation lost")
+
+
+def test_core_imports_no_cli_or_plotting():
+    import subprocess
+    import sys
+
+    code = "import sys, looming.fixation, looming.video; print(sorted(m for m in ('matplotlib', 'typer', 'rich') if m in sys.modules))"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"

@@ -77,6 +77,9 @@ class TrackerConfig:
         Side of the square around the fixation point in which corners are
         tracked (>= 24).  Smaller follows the point more locally under
         perspective; larger holds more corners.
+    search_px : int
+        Largest motion of the point from one frame to the next that is
+        followed (the tracker works in a crop of ``patch_px + 2 search_px``).
     max_points : int
         Most corners tracked per frame.
     min_inliers : int
@@ -110,6 +113,7 @@ class TrackerConfig:
     """
 
     patch_px: int = 160
+    search_px: int = 96
     max_points: int = 200
     min_inliers: int = 10
     min_inlier_fraction: float = 0.5
@@ -278,17 +282,24 @@ def track_fixation(
     """
     cfg = config or TrackerConfig()
     h, w = gray.shape
+    # work in a crop around the point: the patch plus the largest motion followed
+    r = cfg.patch_px // 2 + cfg.search_px
+    cx, cy = int(round(prev_xy[0])), int(round(prev_xy[1]))
+    x0, y0 = max(0, cx - r), max(0, cy - r)
+    crop = (slice(y0, min(h, cy + r + 1)), slice(x0, min(w, cx + r + 1)))
+    local_xy = (prev_xy[0] - x0, prev_xy[1] - y0)
+    off = np.array([x0, y0], dtype=np.float32)
     norm_size = 2 * cfg.patch_px
-    a = normalise_brightness(prev_gray, prev_xy, norm_size)
-    b = normalise_brightness(gray, prev_xy, norm_size)
-    mask = _patch_mask(a.shape, prev_xy, cfg.patch_px)
+    a = normalise_brightness(prev_gray[crop], local_xy, norm_size)
+    b = normalise_brightness(gray[crop], local_xy, norm_size)
+    mask = _patch_mask(a.shape, local_xy, cfg.patch_px)
     if mask is None:
         return TrackStep.lost("fixation point at the image border")
     p0 = cv2.goodFeaturesToTrack(a, maxCorners=cfg.max_points, qualityLevel=cfg.quality, minDistance=cfg.min_distance_px, mask=mask, blockSize=7)
     if p0 is None or len(p0) < cfg.min_inliers:
         n = 0 if p0 is None else len(p0)
         return TrackStep.lost(f"too little texture to track ({n} corners < {cfg.min_inliers})", n_points=n)
-    p0 = p0.astype(np.float32)
+    p0 = p0.astype(np.float32)  # crop coordinates until the fit
     crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
     lk = dict(winSize=(cfg.lk_win_px, cfg.lk_win_px), maxLevel=cfg.lk_levels, criteria=crit)
     p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, **lk)
@@ -297,6 +308,7 @@ def track_fixation(
     p0r, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **lk)
     fb = np.linalg.norm((p0r - p0).reshape(-1, 2), axis=1)
     ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < cfg.fb_max_px)
+    p0, p1 = p0 + off, p1 + off
     inside = (p1[:, 0, 0] >= 0) & (p1[:, 0, 0] <= w - 1) & (p1[:, 0, 1] >= 0) & (p1[:, 0, 1] <= h - 1)
     ok &= inside
     n_ok = int(ok.sum())
