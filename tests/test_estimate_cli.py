@@ -136,8 +136,9 @@ def test_bad_sources(tmp_path, capsys):
         assert msg in _one_error_line(code, err), name
 
 
-def test_bad_options(video, capsys):
+def test_bad_options(video, tmp_path, capsys):
     for extra, msg in [
+        (["--json-out", str(tmp_path)], "cannot write JSON"),  # a folder: refused before any frame is read
         (["--fixation", "5000,10"], "outside"),
         (["--fixation", "left"], "--fixation must be"),
         (["--hfov-deg", "60"], "not both"),

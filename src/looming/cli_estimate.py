@@ -105,11 +105,17 @@ def estimate(
     import itertools
 
     from .fixation import VideoLoomingEstimator
-    from .video import CsvFrameWriter, OverlayWriter, open_source, process_stream, result_document, summarise_records, write_plot, write_result_json
+    from .video import (
+        CsvFrameWriter, OverlayWriter, open_source, process_stream, result_document, summarise_records, writable_path, write_plot,
+        write_result_json,
+    )
 
     if max_frames is not None and max_frames < 1:
         raise LoomingError(f"--max-frames must be >= 1, got {max_frames}")
     fix = parse_fixation(fixation)
+    for path, what in ((json_out, "JSON"), (plot, "plot")):
+        if path is not None:
+            writable_path(path, what)  # fail now, not after the whole video
     method = method or _default_method()
     src = open_source(source, fps=fps)
     try:

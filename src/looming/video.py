@@ -58,6 +58,7 @@ __all__ = [
     "display_bgr",
     "draw_overlay",
     "write_plot",
+    "writable_path",
     "process_stream",
     "FreeCameraScene",
     "FreeCameraFrame",
@@ -301,9 +302,7 @@ class CsvFrameWriter:
     """One CSV row per frame, flushed at once (columns :data:`CSV_FIELDS`)."""
 
     def __init__(self, path: str | os.PathLike) -> None:
-        p = Path(path)
-        if str(p.parent):
-            p.parent.mkdir(parents=True, exist_ok=True)
+        p = writable_path(path, "CSV")
         try:
             self._fh = open(p, "w", newline="")
         except OSError as exc:
@@ -382,9 +381,7 @@ class OverlayWriter:
     """MP4 (``mp4v``) of the frames with :func:`draw_overlay` drawn on each."""
 
     def __init__(self, path: str | os.PathLike, fps: float, width: int, height: int) -> None:
-        p = Path(path)
-        if str(p.parent):
-            p.parent.mkdir(parents=True, exist_ok=True)
+        p = writable_path(path, "overlay video")
         _quiet_opencv()
         self._vw = cv2.VideoWriter(str(p), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (int(width), int(height)))
         if not self._vw.isOpened():
@@ -422,11 +419,25 @@ def write_plot(path: str | os.PathLike, records: list[dict[str, Any]], title: st
     if title:
         a1.set_title(title)
     fig.tight_layout()
+    p = writable_path(path, "plot")
+    try:
+        fig.savefig(p, dpi=100)
+    except OSError as exc:
+        raise LoomingError(f"cannot write plot {p}: {exc.strerror or exc}") from None
+    finally:
+        plt.close(fig)
+    return p
+
+
+def writable_path(path: str | os.PathLike, what: str) -> Path:
+    """``path`` as a Path, its folder created; a LoomingError naming ``what`` when it cannot be written."""
     p = Path(path)
-    if str(p.parent):
+    try:
         p.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(p, dpi=100)
-    plt.close(fig)
+    except OSError as exc:
+        raise LoomingError(f"cannot write {what} {p}: {exc.strerror or exc}") from None
+    if p.is_dir() or not os.access(p.parent, os.W_OK):
+        raise LoomingError(f"cannot write {what} {p}: not a writable file path")
     return p
 
 
