@@ -202,7 +202,7 @@ class RobustConfig:
     n_orient: int = 32
     dft_pad: float = 1.28
     history: int = 4
-    iterations: int = 4
+    iterations: int = 2
     min_contrast: float = 0.01
     max_fine_ratio: float = 1.0
     min_match_corr: float = 0.3
@@ -253,6 +253,8 @@ class _Grid:
     band_mask: np.ndarray  # (dft * dft // 2,) 1 on the band's cells
     low_mask: np.ndarray  # 1 on the cells up to the band's finest frequency
     area_w: np.ndarray  # (n_orient, n_u_ext): d^2 omega per sample (k^2 du dphi)
+    ellipse_basis: np.ndarray  # (n_orient, 3): 1, cos 2phi, sin 2phi
+    ellipse_pinv: np.ndarray
     cos2: np.ndarray  # (n_orient, 1)
     sin2: np.ndarray
 
@@ -312,15 +314,19 @@ def _grid(n: int, min_wavelength_px: float, max_wavelength_frac: float, n_log_ra
             cols.append(sel[near][ok])
             vals.append(w / w.sum())
     pool = sparse.csr_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_orient * u.size, dft * (dft // 2))
+        (np.concatenate(vals).astype(np.float32), (np.concatenate(rows), np.concatenate(cols))),
+        shape=(n_orient * u.size, dft * (dft // 2)),
     )
     area_w = np.broadcast_to(np.exp(2 * u) * du * dphi, (n_orient, u.size)).copy()
+    basis = np.stack([np.ones(n_orient), np.cos(2 * phi), np.sin(2 * phi)], axis=1)
     krf = kr.ravel()
     band_mask = ((krf >= k_lo) & (krf <= k_hi)).astype(np.float32)
     low_mask = (krf <= k_hi).astype(np.float32)
+    band_mask.flags.writeable = False
+    low_mask.flags.writeable = False
     return _Grid(
         n=n, dft=dft, u=u, phi=phi, du=du, band=slice(m_lo, m_lo + n_log_radius), pool=pool,
-        band_mask=band_mask, low_mask=low_mask,
+        band_mask=band_mask, low_mask=low_mask, ellipse_basis=basis, ellipse_pinv=np.linalg.pinv(basis),
         area_w=area_w, cos2=np.cos(2 * phi)[:, None], sin2=np.sin(2 * phi)[:, None],
     )
 
@@ -349,12 +355,17 @@ def _half_power(z: np.ndarray) -> np.ndarray:
     return p
 
 
-def _hann(dft: int, size_px: float, offset_xy: tuple[float, float]) -> np.ndarray:
-    """Separable Hann window of (real) side ``size_px`` centred at ``offset_xy`` from the crop centre."""
+@lru_cache(maxsize=32)
+def _hann(dft: int, size_px: float, offset_xy: tuple[float, float]) -> tuple[np.ndarray, float, float]:
+    """Separable Hann window of (real) side ``size_px`` centred at ``offset_xy`` from the crop centre
+    (cached: the plain window at a fixed fixation point is the same every frame), its sum
+    and the sum of its squares."""
     i = np.arange(dft) - (dft - 1) / 2.0
     hx = np.cos(np.clip((i - offset_xy[0]) * (np.pi / size_px), -np.pi / 2, np.pi / 2)) ** 2
     hy = np.cos(np.clip((i - offset_xy[1]) * (np.pi / size_px), -np.pi / 2, np.pi / 2)) ** 2
-    return np.outer(hy, hx).astype(np.float32)
+    w = np.multiply.outer(hy.astype(np.float32), hx.astype(np.float32))
+    w.flags.writeable = False
+    return w, float(hy.sum() * hx.sum()), float((hy**2).sum() * (hx**2).sum())
 
 
 @dataclass(frozen=True)
@@ -391,7 +402,12 @@ class LogPolarSpectrum:
 
 
 def window_spectrum(
-    gray: np.ndarray, center_xy: tuple[float, float], window_px: int, config: RobustConfig = RobustConfig(), window_scale: float = 1.0
+    gray: np.ndarray,
+    center_xy: tuple[float, float],
+    window_px: int,
+    config: RobustConfig = RobustConfig(),
+    window_scale: float = 1.0,
+    check: bool = True,
 ) -> LogPolarSpectrum:
     """Hann-weighted power spectrum around ``center_xy``, sampled on a log-polar grid.
 
@@ -414,6 +430,9 @@ def window_spectrum(
     config : RobustConfig
     window_scale : float
         In ``(0.5, dft / window_px]``.
+    check : bool
+        Compute the pixel-noise test (False for a second window of a frame
+        whose plain window passed it).
 
     Returns
     -------
@@ -424,8 +443,10 @@ def window_spectrum(
     grid = _grid(int(window_px), float(config.min_wavelength_px), float(config.max_wavelength_frac), int(config.n_log_radius), int(config.n_orient), float(config.dft_pad))
     empty = np.zeros((grid.phi.size, grid.u.size))
     d = grid.dft
-    ws = float(window_scale)
-    if not (0.5 <= ws <= d / window_px):
+    # The enlargement is a prediction (errors of 30 % in ln m do not change the result):
+    # whole pixels of window side keep the Hann window cache useful.
+    ws = round(float(window_scale) * window_px) / window_px if window_scale != 1.0 else 1.0
+    if not (0.5 <= ws <= d / window_px + 1e-9):
         raise ValueError(f"window_scale must be in [0.5, {d / window_px:.3f}], got {window_scale!r}")
     side = int(min(d, math.ceil(ws * window_px) + 2))
     b = window_bounds(gray.shape[:2], center_xy, side)
@@ -433,24 +454,28 @@ def window_spectrum(
         return LogPolarSpectrum(empty, empty, grid, ws, 0.0, math.nan, False, "window leaves the image")
     x0, y0, x1, y1 = b
     crop = np.asarray(gray[y0:y1, x0:x1], dtype=np.float32)
-    if not np.all(np.isfinite(crop)):
-        return LogPolarSpectrum(empty, empty, grid, ws, 0.0, math.nan, False, "window holds NaN or infinite pixels")
     # crop centre relative to the fixation point
     off = (center_xy[0] - (x0 + (side - 1) / 2.0), center_xy[1] - (y0 + (side - 1) / 2.0))
-    hann = _hann(side, ws * window_px, off)
-    wsum = float(hann.sum())
-    mean = float((crop * hann).sum() / wsum)
-    if not mean > 1e-6:
-        return LogPolarSpectrum(empty, empty, grid, ws, 0.0, math.nan, False, "window is black (mean brightness 0)")
+    hann, wsum, w2sum = _hann(side, ws * window_px, (round(off[0], 6), round(off[1], 6)))
     z = np.zeros((d, d), np.float32)
     p0 = (d - side) // 2
-    z[p0 : p0 + side, p0 : p0 + side] = (crop - np.float32(mean)) * hann
+    zc = z[p0 : p0 + side, p0 : p0 + side]
+    cv2.multiply(crop, hann, dst=zc)
+    mean = float(zc.sum()) / wsum
+    if not math.isfinite(mean):
+        return LogPolarSpectrum(empty, empty, grid, ws, 0.0, math.nan, False, "window holds NaN or infinite pixels")
+    if not mean > 1e-6:
+        return LogPolarSpectrum(empty, empty, grid, ws, 0.0, math.nan, False, "window is black (mean brightness 0)")
+    cv2.scaleAdd(hann, -mean, zc, dst=zc)  # (crop - weighted mean) * hann
     pw = _half_power(z).ravel()
     samp = (grid.pool @ pw).reshape(grid.phi.size, grid.u.size)
-    e_band = float(pw @ grid.band_mask)
-    fine_ratio = (float(pw.sum()) - float(pw @ grid.low_mask)) / e_band if e_band > 0 else math.inf
+    if check:
+        e_band = float(pw @ grid.band_mask)
+        fine_ratio = (float(pw.sum()) - float(pw @ grid.low_mask)) / e_band if e_band > 0 else math.inf
+    else:
+        fine_ratio = 0.0
     # Normalise: power per unit window area (so that enlarging the window does not change the level) / mean^2.
-    samp = samp.astype(np.float64) / (mean * mean * float((hann**2).sum()))
+    samp = samp.astype(np.float64) / (mean * mean * w2sum)
     band = samp[:, grid.band]
     # Parseval: sum over DFT cells of |F|^2 / (d^2 sum w^2) is the weighted variance.
     var_band = float(2.0 * (band * grid.area_w[:, grid.band]).sum() / (d * d))
@@ -484,9 +509,10 @@ class SpectralSlant:
     lambda_max: float
     valid: bool
     reason: str = ""
+    coef: tuple[float, float, float] = (1.0, 0.0, 0.0)
 
 
-def spectral_slant(spec: LogPolarSpectrum, iterations: int = 4) -> SpectralSlant:
+def spectral_slant(spec: LogPolarSpectrum, iterations: int = 3, init: "SpectralSlant | None" = None) -> SpectralSlant:
     r"""Slant and tilt from the directional scales of one spectrum (eqs. 15-17, all directions).
 
     For an isotropic surface texture under the local affine model
@@ -505,6 +531,9 @@ def spectral_slant(spec: LogPolarSpectrum, iterations: int = 4) -> SpectralSlant
     level carries the shift on power-law textures), regularised by the
     three-parameter ellipse after every step.  Unlike energy moments, this
     is not biased when part of the spectrum leaves the band.
+
+    ``init`` (the previous frame's result) warm-starts the fit, so that one
+    iteration per frame suffices in a stream.
     """
     nan = math.nan
     if not spec.valid:
@@ -514,9 +543,12 @@ def spectral_slant(spec: LogPolarSpectrum, iterations: int = 4) -> SpectralSlant
     shape = (g.phi.size, ub.size)
     uu = np.broadcast_to(ub[None, :], shape)
     pp = np.broadcast_to(g.phi[:, None], shape)
-    A = np.stack([np.ones(g.phi.size), g.cos2[:, 0], g.sin2[:, 0]], axis=1)
-    h = np.zeros(g.phi.size)
+    A, A_pinv = g.ellipse_basis, g.ellipse_pinv
     coef = np.array([1.0, 0.0, 0.0])
+    if init is not None and init.valid:
+        coef = np.array(init.coef)
+    h = 0.5 * np.log(A @ coef)
+    h = -(h - h.mean())
     for _ in range(max(1, iterations)):
         val, _, _, inside = _sample(spec, uu + h[:, None], pp)
         w = inside.astype(float)
@@ -529,7 +561,7 @@ def spectral_slant(spec: LogPolarSpectrum, iterations: int = 4) -> SpectralSlant
         e = np.where(den > 0, num / np.maximum(den, 1e-12), 0.0)
         h_true = -(h - e)  # h converges to -h_true (+ a constant)
         h_true -= h_true.mean()
-        coef, *_ = np.linalg.lstsq(A, np.exp(2 * h_true), rcond=None)
+        coef = A_pinv @ np.exp(2 * h_true)
         fit = A @ coef
         if not np.all(fit > 0):
             return SpectralSlant(nan, nan, nan, nan, False, "directional scales do not fit an ellipse")
@@ -540,7 +572,7 @@ def spectral_slant(spec: LogPolarSpectrum, iterations: int = 4) -> SpectralSlant
     lmin, lmax = alpha - r, alpha + r
     theta = math.acos(math.sqrt(max(lmin, 0.0) / lmax))
     tilt = (0.5 * math.atan2(-gamma, -beta)) % math.pi
-    return SpectralSlant(theta, tilt, lmin, lmax, True)
+    return SpectralSlant(theta, tilt, lmin, lmax, True, "", (alpha / alpha, beta / alpha, gamma / alpha))
 
 
 # ---------------------------------------------------------------------------
@@ -588,29 +620,39 @@ def _sample(spec: LogPolarSpectrum, uu: np.ndarray, pp: np.ndarray) -> tuple[np.
     interpolant at (uu, pp); phi periodic (pi).  (Exact derivatives matter: with
     approximate ones Gauss-Newton converges to a point that is not the least-squares fit.)
 
-    Returns values, d/du, d/dphi and a mask of the samples inside the u-range."""
+    Three ``cv2.remap`` look-ups: ``Q`` bilinearly; the forward u-difference at
+    the integer column, linearly along phi; the forward phi-difference at the
+    integer row, linearly along u.  Returns values, d/du, d/dphi and a mask of
+    the samples inside the u-range."""
+    tex = spec.__dict__.get("_tex")
     q, g = spec.q, spec.grid
     n_o, n_u = q.shape
-    dphi = math.pi / n_o
-    x = (uu - g.u[0]) / g.du
-    y = (pp / dphi) % n_o
-    inside = (x >= 0) & (x <= n_u - 1)
-    x = np.clip(x, 0, n_u - 1 - 1e-9)
-    x0 = x.astype(np.intp)
-    y0 = y.astype(np.intp)
-    fx, fy = x - x0, y - y0
-    x1 = x0 + 1
-    y1 = y0 + 1
-    y1[y1 == n_o] = 0
-    y0[y0 == n_o] = 0
-    a, b, c, d = q[y0, x0], q[y0, x1], q[y1, x0], q[y1, x1]
-    ba, dc = b - a, d - c
-    top = a + ba * fx
-    bot = c + dc * fx
-    val = top + (bot - top) * fy
-    gu = (ba + (dc - ba) * fy) / g.du
-    gp = (bot - top) / dphi
-    return val, gu, gp, inside
+    if tex is None:
+        qq = np.concatenate([q, q[:1]], axis=0).astype(np.float32)  # row n_o wraps to row 0
+        du_ = np.zeros_like(qq)
+        du_[:, :-1] = qq[:, 1:] - qq[:, :-1]
+        dp_ = np.zeros_like(qq)
+        dp_[:-1] = qq[1:] - qq[:-1]
+        dp_[-1] = dp_[0]
+        tex = (qq, du_, dp_)
+        spec.__dict__["_tex"] = tex  # a cache, not part of the frozen value
+    shape = np.shape(uu)
+    x = ((np.reshape(uu, (1, -1)) - g.u[0]) * (1.0 / g.du)).astype(np.float32)
+    y = (np.reshape(pp, (1, -1)) * (n_o / math.pi) % n_o).astype(np.float32)
+    inside = ((x >= 0) & (x <= n_u - 1)).reshape(shape)
+    np.clip(x, 0, n_u - 1.0001, out=x)
+    xf = np.floor(x)
+    yf = np.floor(y)
+    lin, rep = cv2.INTER_LINEAR, cv2.BORDER_REPLICATE
+    val = cv2.remap(tex[0], x, y, lin, borderMode=rep)
+    gu = cv2.remap(tex[1], xf, y, lin, borderMode=rep)
+    gp = cv2.remap(tex[2], x, yf, lin, borderMode=rep)
+    return (
+        val.reshape(shape).astype(np.float64),
+        gu.reshape(shape).astype(np.float64) * (1.0 / g.du),
+        gp.reshape(shape).astype(np.float64) * (n_o / math.pi),
+        inside,
+    )
 
 
 def match_spectra(
@@ -643,43 +685,51 @@ def match_spectra(
     g = spec_b.grid
     if spec_a.grid is not g and spec_a.q.shape != spec_b.q.shape:
         raise ValueError("spectra of different window sizes or configs")
-    qb = spec_b.q[:, g.band]
-    ub = np.broadcast_to(g.u[g.band][None, :], qb.shape)
-    ph = np.broadcast_to(g.phi[:, None], qb.shape)
-    c2, s2 = np.broadcast_to(g.cos2, qb.shape), np.broadcast_to(g.sin2, qb.shape)
+    qb2 = spec_b.q[:, g.band]
+    qb = qb2.ravel()
+    ub = np.broadcast_to(g.u[g.band][None, :], qb2.shape).ravel()
+    ph = np.broadcast_to(g.phi[:, None], qb2.shape).ravel()
+    c2, s2 = np.broadcast_to(g.cos2, qb2.shape).ravel(), np.broadcast_to(g.sin2, qb2.shape).ravel()
     s0, p, q_, rho, c = float(init_log_scale), 0.0, 0.0, float(init_rotation_rad), 0.0
+    n_par = 5 if anisotropic else 3
+    J = np.empty((qb.size, n_par))
+    eye = np.eye(n_par)
     corr = nan
-    for it in range(max(1, iterations)):
+    n_it = max(1, iterations)
+    for it in range(n_it):
         su = s0 + p * c2 + q_ * s2
         sp = -rho - p * s2 + q_ * c2
         val, gu, gp, inside = _sample(spec_a, ub + su, ph + sp)
-        m = inside.ravel()
-        if m.sum() < 0.3 * m.size:
+        n_in = int(np.count_nonzero(inside))
+        if n_in < 0.3 * inside.size:
             return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "spectra do not overlap (scale change too large)")
-        r = (qb - val - c).ravel()[m]
-        gu_, gp_ = gu.ravel()[m], gp.ravel()[m]
-        c2m, s2m = c2.ravel()[m], s2.ravel()[m]
-        cols = [gu_, -gp_, np.ones_like(gu_)]
+        full = n_in == inside.size
+        r = qb - val - c
+        if it == n_it - 1:  # correlation before the last (small) step
+            a_, b_ = (val, qb) if full else (val[inside], qb[inside])
+            a_, b_ = a_ - a_.mean(), b_ - b_.mean()
+            den = math.sqrt(float((a_ @ a_) * (b_ @ b_)))
+            corr = float((a_ @ b_) / den) if den > 0 else 0.0
+        J[:, 0] = gu
+        J[:, 1] = -gp
+        J[:, 2] = 1.0
         if anisotropic:
-            cols += [gu_ * c2m - gp_ * s2m, gu_ * s2m + gp_ * c2m]
-        J = np.stack(cols, axis=1)
-        delta, *_ = np.linalg.lstsq(J, r, rcond=None)
+            J[:, 3] = gu * c2 - gp * s2
+            J[:, 4] = gu * s2 + gp * c2
+        Jm, rm = (J, r) if full else (J[inside], r[inside])
+        H = Jm.T @ Jm
+        try:
+            delta = np.linalg.solve(H + (1e-12 * float(H.trace()) + 1e-300) * eye, Jm.T @ rm)
+        except np.linalg.LinAlgError:
+            return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "spectra carry no scale information")
         s0 += float(delta[0])
         rho += float(delta[1])
         c += float(delta[2])
         if anisotropic:
             p += float(delta[3])
             q_ += float(delta[4])
-        if abs(s0 - init_log_scale) > 1.2:
+        if not math.isfinite(s0) or abs(s0 - init_log_scale) > 1.2:
             return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "scale match diverged")
-    # correlation at the final parameters
-    su = s0 + p * c2 + q_ * s2
-    sp = -rho - p * s2 + q_ * c2
-    val, _, _, inside = _sample(spec_a, ub + su, ph + sp)
-    a_, b_ = val[inside], qb[inside]
-    a_, b_ = a_ - a_.mean(), b_ - b_.mean()
-    den = math.sqrt(float((a_ * a_).sum() * (b_ * b_).sum()))
-    corr = float((a_ * b_).sum() / den) if den > 0 else 0.0
     return SpectralMatch(s0, p, q_, rho, c, corr, True)
 
 
@@ -874,6 +924,7 @@ class RobustMethod:
     def reset(self) -> None:
         self._hist: deque[_Past] = deque(maxlen=self.config.history)
         self._looming: float = math.nan
+        self._slant_prev: SpectralSlant | None = None
 
     def _fused_slant(self, t_s: float, slant_rad: float, motion_slant_rad: float, rate: float | None) -> float:
         """Mean of the recent slants, each carried to ``t_s`` by the external rate when given.
@@ -898,7 +949,9 @@ class RobustMethod:
         if not spec.valid:
             self.reset()
             return LoomingEstimate.invalid(t_s, spec.reason, self.name, extras={"contrast": spec.contrast})
-        sl = spectral_slant(spec)
+        prev = self._slant_prev
+        sl = spectral_slant(spec, iterations=1 if prev is not None else 3, init=prev)
+        self._slant_prev = sl if sl.valid else None
         rate = None if slant_rate_rad_s is None else float(slant_rate_rad_s)
         slant = self._fused_slant(t_s, sl.slant_rad, math.nan, rate)
         tilt = sl.tilt_rad
@@ -915,7 +968,7 @@ class RobustMethod:
         for g in guesses:
             ms = math.exp(m.log_scale) if g is None else g
             ms = min(max(ms, 0.6), wmax)
-            spec_b = window_spectrum(gray, fixation_xy, n, cfg, ms) if abs(ms - 1.0) > 1e-3 else spec
+            spec_b = window_spectrum(gray, fixation_xy, n, cfg, ms, check=False) if abs(ms - 1.0) > 1e-3 else spec
             if not spec_b.valid:  # enlarged window leaves the image: fall back to the plain one
                 spec_b = spec
                 ms = 1.0

@@ -1,0 +1,73 @@
+"""Per-frame cost of ``method="robust"`` beside the paper's method, one thread.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_speed.py [--window-px 200] [--frames 16] [--repeats 7]
+        [--texture gravel] [--methods paper,robust]
+
+Renders a short approach once, then feeds it ``--repeats`` times through
+``LoomingEstimator.update`` (the public path: frame validation, grey
+conversion, the method).  Each frame's cost is the minimum over the repeats
+(the least disturbed by other processes on the machine); the table gives the
+median over the frames of that, and the median over all frames and repeats.
+The first frame of a sequence (nothing to match yet) is left out.  Target
+for ``robust``: at most 1 ms per frame for a 200 x 200 window.
+"""
+
+from __future__ import annotations
+
+import os
+
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ[_v] = "1"
+
+import argparse  # noqa: E402
+import time  # noqa: E402
+
+import cv2  # noqa: E402
+import numpy as np  # noqa: E402
+
+from looming import LoomingEstimator  # noqa: E402
+from looming.experiments.scenes import ApproachScene  # noqa: E402
+
+
+def bench(frames, camera, window_px: int, method: str, repeats: int) -> tuple[float, float]:
+    est = LoomingEstimator(camera, window_px, method=method)
+    times = np.empty((repeats, len(frames)))
+    for r in range(repeats):
+        est.reset()
+        for i, f in enumerate(frames):
+            t0 = time.perf_counter()
+            est.update(f.image, f.t_s, slant_rate_rad_s=f.slant_rate_rad_s)
+            times[r, i] = time.perf_counter() - t0
+    times = times[:, 1:]
+    return float(np.median(times.min(axis=0))) * 1e3, float(np.median(times)) * 1e3
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--window-px", type=int, nargs="+", default=[200])
+    ap.add_argument("--frames", type=int, default=16)
+    ap.add_argument("--repeats", type=int, default=7)
+    ap.add_argument("--texture", default="gravel")
+    ap.add_argument("--methods", default="paper,robust")
+    args = ap.parse_args(argv)
+    cv2.setNumThreads(1)
+    methods = [m for m in args.methods.split(",") if m]
+    print(f"load average before: {' '.join(f'{x:.2f}' for x in os.getloadavg())} ({os.cpu_count()} cores)")
+    print()
+    print("| window (px) | method | ms per frame (median of per-frame best) | ms per frame (median) |")
+    print("| ---: | --- | ---: | ---: |")
+    for w in args.window_px:
+        scene = ApproachScene(args.texture, slant_deg=30.0, window_px=w, end_mm=1000.0 - 20.0 * (args.frames - 1))
+        frames = list(scene.frames())
+        for m in methods:
+            best, med = bench(frames, scene.camera, w, m, args.repeats)
+            print(f"| {w} | {m} | {best:.3f} | {med:.3f} |", flush=True)
+    print()
+    print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
