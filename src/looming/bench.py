@@ -73,6 +73,7 @@ __all__ = [
     "write_outputs",
     "plot_bench",
     "markdown_table",
+    "format_percent",
 ]
 
 CONDITIONS = ("standard", "large_steps", "noise_blur", "roll", "dynamic_texture", "low_contrast")
@@ -375,6 +376,7 @@ class BenchResult:
     config: dict[str, Any]
     skipped: list[str]
     elapsed_s: float
+    machine: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
         return {
@@ -383,6 +385,7 @@ class BenchResult:
             "config": self.config,
             "skipped": self.skipped,
             "elapsed_s": self.elapsed_s,
+            "machine": self.machine,
         }
 
 
@@ -433,6 +436,7 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
         Called with a one-line message as each sequence is done.
     """
     t_start = time.perf_counter()
+    load_start = _loadavg()
     methods = cfg.method_names()
     skipped: list[str] = []
     by_key: dict[tuple[str, str], list[dict[str, Any]]] = {}
@@ -452,11 +456,27 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
         for m in methods:
             if (m, cond) in by_key:
                 rows.append(BenchRow(method=m, condition=cond, **_summarise(by_key[(m, cond)])))
-    return BenchResult(rows=rows, sequences=seq_rows, config=cfg.to_dict(), skipped=skipped, elapsed_s=time.perf_counter() - t_start)
+    # the timings are wall-clock on a shared machine: record how busy it was
+    machine = {"cpu_count": os.cpu_count(), "loadavg_1min_start": load_start, "loadavg_1min_end": _loadavg()}
+    return BenchResult(rows=rows, sequences=seq_rows, config=cfg.to_dict(), skipped=skipped, elapsed_s=time.perf_counter() - t_start, machine=machine)
+
+
+def _loadavg() -> float | None:
+    try:
+        return float(os.getloadavg()[0])
+    except (OSError, AttributeError):
+        return None
 
 
 def _fmt(x: float | None, scale: float = 1.0, digits: int = 1) -> str:
     return "-" if x is None else f"{x * scale:.{digits}f}"
+
+
+def format_percent(x: float | None) -> str:
+    """A fraction as a percentage: two decimals below 1 %, one above, ``-`` for None."""
+    if x is None:
+        return "-"
+    return f"{100 * x:.2f}" if abs(x) < 0.01 else f"{100 * x:.1f}"
 
 
 def markdown_table(rows: Sequence[BenchRow]) -> str:
@@ -467,7 +487,7 @@ def markdown_table(rows: Sequence[BenchRow]) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r.condition} | {r.method} | {_fmt(r.median_rel_err, 100)} | {_fmt(r.mid_err_1e4, 1, 0)} | "
+            f"| {r.condition} | {r.method} | {format_percent(r.median_rel_err)} | {_fmt(r.mid_err_1e4)} | "
             f"{_fmt(r.valid_fraction, 100, 0)} | {_fmt(r.ms_per_frame)} |"
         )
     return "\n".join(lines) + "\n"
@@ -486,16 +506,26 @@ def plot_bench(rows: Sequence[BenchRow], path: str | os.PathLike[str]) -> Path:
     colours = {m: plt.get_cmap("tab10")(i % 10) for i, m in enumerate(methods)}
     ncol = min(3, len(conds))
     nrow = int(math.ceil(len(conds) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False)
+    from matplotlib.ticker import NullFormatter
+
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False, sharex=True)
     for ax, cond in zip(axes.flat, conds):
+        none_valid = []
         for r in rows:
-            if r.condition != cond or r.median_rel_err is None or r.ms_per_frame is None:
+            if r.condition != cond:
+                continue
+            if r.median_rel_err is None or r.ms_per_frame is None:
+                none_valid.append(r.method)
                 continue
             ax.scatter(r.ms_per_frame, max(r.median_rel_err, 1e-4) * 100, color=colours[r.method], s=20 + 60 * r.valid_fraction, edgecolor="k", linewidth=0.5, label=r.method)
             if r.valid_fraction < 0.95:
                 ax.annotate(f"{r.valid_fraction:.0%} valid", (r.ms_per_frame, max(r.median_rel_err, 1e-4) * 100), fontsize=7, xytext=(4, 3), textcoords="offset points")
+        if none_valid:
+            ax.text(0.02, 0.02, "no valid estimate: " + ", ".join(none_valid), transform=ax.transAxes, fontsize=7, va="bottom")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.tick_params(labelbottom=True)
         ax.set_title(cond)
         ax.set_xlabel("ms per frame (200 x 200 window)")
         ax.set_ylabel("median relative error (%)")

@@ -41,6 +41,7 @@ def bench(
     textures: Optional[str] = typer.Option(None, "--textures", help="Comma-separated textures (default gravel,blobs,D66)."),
     slants: Optional[str] = typer.Option(None, "--slants", help="Comma-separated slants in degrees (default 0,30,45)."),
     end_mm: Optional[float] = typer.Option(None, "--end-mm", help="Nearest range of the approach in mm (default 400)."),
+    redraw_fraction: Optional[float] = typer.Option(None, "--redraw-fraction", help="Share of the discs redrawn every frame in dynamic_texture (default 0.3)."),
     no_plot: bool = typer.Option(False, "--no-plot", help="With --out, skip the PNG."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress lines on stderr."),
 ) -> None:
@@ -55,7 +56,7 @@ def bench(
         raise LoomingError(f"--end-mm must be between 0 and {base.start_mm:g}, got {end_mm:g}")
     cfg = b.with_overrides(
         base, methods=_split(methods), conditions=_split(conditions), textures=_split(textures),
-        slants_deg=slant_list, end_mm=end_mm,
+        slants_deg=slant_list, end_mm=end_mm, redraw_fraction=redraw_fraction,
     )
     cfg.method_names()  # fail early on an unknown method
     progress = None if quiet else (lambda msg: typer.echo(msg, err=True))
@@ -72,11 +73,13 @@ def bench(
 
 def _print_table(result) -> None:  # noqa: ANN001
     from rich.console import Console
+
+    from .bench import format_percent
     from rich.table import Table
 
-    t = Table(title="looming bench (200 x 200 window, f = 800 px)")
-    for col, just in (("condition", "left"), ("method", "left"), ("median rel. err %", "right"), ("MiD err x1e4", "right"), ("valid %", "right"), ("ms/frame", "right")):
-        t.add_column(col, justify=just)  # type: ignore[arg-type]
+    t = Table(title="looming bench (200 x 200 window, f = 800 px)", caption="median relative looming error; MiD = |ln m_est - ln m_true| x 1e4")
+    for col, just in (("condition", "left"), ("method", "left"), ("rel err %", "right"), ("MiD", "right"), ("valid %", "right"), ("ms/frame", "right")):
+        t.add_column(col, justify=just, no_wrap=True)  # type: ignore[arg-type]
     last = None
     for r in result.rows:
         if last is not None and r.condition != last:
@@ -84,8 +87,8 @@ def _print_table(result) -> None:  # noqa: ANN001
         last = r.condition
         t.add_row(
             r.condition, r.method,
-            "-" if r.median_rel_err is None else f"{100 * r.median_rel_err:.1f}",
-            "-" if r.mid_err_1e4 is None else f"{r.mid_err_1e4:.0f}",
+            format_percent(r.median_rel_err),
+            "-" if r.mid_err_1e4 is None else f"{r.mid_err_1e4:.1f}",
             f"{100 * r.valid_fraction:.0f}",
             "-" if r.ms_per_frame is None else f"{r.ms_per_frame:.1f}",
         )
