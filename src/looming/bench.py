@@ -457,7 +457,9 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
             if (m, cond) in by_key:
                 rows.append(BenchRow(method=m, condition=cond, **_summarise(by_key[(m, cond)])))
     # the timings are wall-clock on a shared machine: record how busy it was
-    machine = {"cpu_count": os.cpu_count(), "loadavg_1min_start": load_start, "loadavg_1min_end": _loadavg()}
+    import cv2
+
+    machine = {"cpu_count": os.cpu_count(), "cv2_threads": cv2.getNumThreads(), "loadavg_1min_start": load_start, "loadavg_1min_end": _loadavg()}
     return BenchResult(rows=rows, sequences=seq_rows, config=cfg.to_dict(), skipped=skipped, elapsed_s=time.perf_counter() - t_start, machine=machine)
 
 

@@ -42,6 +42,7 @@ def bench(
     slants: Optional[str] = typer.Option(None, "--slants", help="Comma-separated slants in degrees (default 0,30,45)."),
     end_mm: Optional[float] = typer.Option(None, "--end-mm", help="Nearest range of the approach in mm (default 400)."),
     redraw_fraction: Optional[float] = typer.Option(None, "--redraw-fraction", help="Share of the discs redrawn every frame in dynamic_texture (default 0.3)."),
+    threads: int = typer.Option(1, "--threads", min=1, help="OpenCV threads while timing (default 1: per-frame cost on one core)."),
     no_plot: bool = typer.Option(False, "--no-plot", help="With --out, skip the PNG."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress lines on stderr."),
 ) -> None:
@@ -59,12 +60,19 @@ def bench(
         slants_deg=slant_list, end_mm=end_mm, redraw_fraction=redraw_fraction,
     )
     cfg.method_names()  # fail early on an unknown method
+    import cv2
+
     progress = None if quiet else (lambda msg: typer.echo(msg, err=True))
-    result = b.run_bench(cfg, progress=progress)
+    threads_before = cv2.getNumThreads()
+    cv2.setNumThreads(int(threads))
+    try:
+        result = b.run_bench(cfg, progress=progress)
+    finally:
+        cv2.setNumThreads(threads_before)
     if out is not None:
         b.write_outputs(result, out, plot=not no_plot)
     if json_out:
-        typer.echo(json.dumps({"rows": [r.to_dict() for r in result.rows], "skipped": result.skipped}, indent=1))
+        typer.echo(json.dumps({"rows": [r.to_dict() for r in result.rows], "skipped": result.skipped, "machine": result.machine}, indent=1))
         return
     _print_table(result)
     if out is not None and not quiet:
@@ -73,9 +81,9 @@ def bench(
 
 def _print_table(result) -> None:  # noqa: ANN001
     from rich.console import Console
+    from rich.table import Table
 
     from .bench import format_percent
-    from rich.table import Table
 
     t = Table(title="looming bench (200 x 200 window, f = 800 px)", caption="median relative looming error; MiD = |ln m_est - ln m_true| x 1e4")
     for col, just in (("condition", "left"), ("method", "left"), ("rel err %", "right"), ("MiD", "right"), ("valid %", "right"), ("ms/frame", "right")):
