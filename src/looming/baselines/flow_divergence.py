@@ -89,6 +89,7 @@ def affine_fit_to_flow(flow: np.ndarray, center_xy: tuple[float, float], mask: n
     -------
     A : ndarray (2, 2)
         The affine part (velocity gradient); ``trace(A)`` is the divergence.
+        NaN when fewer than 6 vectors remain.
     t : ndarray (2,)
         The flow at ``c``.
     inlier_fraction : float
@@ -102,7 +103,7 @@ def affine_fit_to_flow(flow: np.ndarray, center_xy: tuple[float, float], mask: n
     f = flow[sel].astype(np.float64)
     D = np.stack([np.ones_like(x), x, y], axis=1)
     keep = np.ones(len(x), bool)
-    coef = np.zeros((3, 2))
+    coef = np.full((3, 2), np.nan)
     for it in range(robust_iterations + 1):
         if keep.sum() < 6:
             break
@@ -150,9 +151,13 @@ def flow_divergence_log_scale(prev_patch: np.ndarray, cur_patch: np.ndarray, win
     flow = dis.calc(a8, b8, None)
     mask = np.zeros((n, n), bool)
     b = m + config.fit_border_px
+    if n - 2 * b < 8:
+        return ScaleStep.invalid(f"window of {window_px} px leaves too little to fit after a {config.fit_border_px} px border")
     mask[b : n - b, b : n - b] = True
     c = (n - 1) / 2.0
     A, t, inl = affine_fit_to_flow(flow, (c, c), mask, config.robust_iterations)
+    if not np.all(np.isfinite(A)):
+        return ScaleStep.invalid("too few flow vectors for an affine fit")
     div = float(A[0, 0] + A[1, 1])
     if config.scale_from == "divergence":
         arg = 1.0 + 0.5 * div
