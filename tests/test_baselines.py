@@ -127,6 +127,20 @@ def test_horn_planar_model_measures_slant():
     assert abs(math.degrees(e.tilt_rad) - 90.0) < 2.0  # depth grows along +y, as plane_from_slant_tilt
 
 
+def test_horn_roll_model_takes_out_a_camera_roll():
+    # Approach 820 -> 800 mm while the camera rolls 5 degrees: Horn's translation-only
+    # models read the roll as a change of scale; the planar_roll extension does not.
+    f0, f1 = _render("gravel", 820.0, slant_deg=30.0), _render("gravel", 800.0, slant_deg=30.0, roll_deg=5.0)
+    L_true = 20.0 / 800.0
+    e = _pair_estimate("horn", f0, f1, model="planar_roll")
+    assert e.valid and abs(e.looming_per_s - L_true) / L_true < 0.01
+    assert e.extras["roll_rad"] == pytest.approx(math.radians(5.0), abs=1e-3)
+    plain = _pair_estimate("horn", f0, f1)
+    assert abs(plain.looming_per_s - L_true) / L_true > 0.05
+    with pytest.raises(LoomingError, match="model must be one of"):
+        LoomingEstimator(CAM, 200, method="horn", model="affine")
+
+
 def test_horn_fronto_model_single_level_small_steps(frames):
     # Case 1 without the pyramid: the linearised constraint alone holds for a 2 % step.
     e = _pair_estimate("horn", frames[("gravel", 1000.0)], frames[("gravel", 980.0)], model="fronto", levels=1, init_scales=(1.0,))
@@ -234,3 +248,5 @@ def test_horn_pure_function_on_patches(frames):
     assert st.valid and st.log_scale == pytest.approx(math.log(1.25), abs=1e-4)
     with pytest.raises(ValueError, match="model"):
         horn_log_scale(p0, p1, 200, HornConfig(model="affine"))
+    roll = horn_log_scale(p0, p1, 200, HornConfig(model="planar_roll"))
+    assert roll.log_scale == pytest.approx(math.log(1.25), abs=1e-4) and abs(roll.extras["roll_rad"]) < 1e-3

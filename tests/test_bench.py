@@ -46,6 +46,11 @@ def test_sequences_carry_exact_ground_truth():
     assert ratio == pytest.approx(0.1, abs=0.01)
 
 
+def test_method_spec_with_options():
+    assert b.parse_method_spec("horn:model=planar_roll:levels=4") == ("horn", {"model": "planar_roll", "levels": 4})
+    assert b.parse_method_spec("paper") == ("paper", {})
+
+
 def test_config_rejects_unknown_condition():
     with pytest.raises(b.LoomingError, match="unknown condition 'fog'"):
         b.BenchConfig(conditions=("fog",))
@@ -76,6 +81,8 @@ def test_bench_command_smoke(tmp_path, capsys):
         (["bench", "--conditions", "fog"], "fog"),
         (["bench", "--slants", "a,b"], "--slants"),
         (["bench", "--end-mm", "2000"], "--end-mm"),
+        (["bench", "--methods", "horn:bogus=1"], "bogus"),
+        (["bench", "--methods", "horn:model"], "key=value"),
     ],
 )
 def test_bench_errors_are_one_line(argv, needle, capsys):

@@ -63,6 +63,7 @@ from .types import LoomingError
 __all__ = [
     "CONDITIONS",
     "BenchConfig",
+    "parse_method_spec",
     "quick_config",
     "BenchSequence",
     "BenchRow",
@@ -86,7 +87,9 @@ class BenchConfig:
     Attributes
     ----------
     methods : tuple of str or None
-        Method names; None: every name of :func:`looming.methods.available_methods`.
+        Method names, each optionally with options (``"horn:model=planar_roll"``,
+        see :func:`parse_method_spec`); None: every name of
+        :func:`looming.methods.available_methods` with its defaults.
     conditions : tuple of str
         A subset of :data:`CONDITIONS`.
     textures : tuple of str
@@ -159,14 +162,35 @@ class BenchConfig:
             return available_methods()
         avail = available_methods()
         for m in self.methods:
-            if m not in avail:
-                raise LoomingError(f"method {m!r} is not available; choose from {', '.join(avail)}")
+            name, options = parse_method_spec(m)
+            if name not in avail:
+                raise LoomingError(f"method {name!r} is not available; choose from {', '.join(avail)}")
+            LoomingEstimator(self.camera, self.window_px, method=name, **options)  # bad options fail here, before rendering
         return list(self.methods)
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d["camera"] = {"width": self.camera.width, "height": self.camera.height, "focal_px": self.camera.focal_px}
         return d
+
+
+def parse_method_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"horn:model=planar_roll:levels=4"`` -> ``("horn", {"model": "planar_roll", "levels": 4})``.
+
+    A method name, then options as ``key=value`` after colons; a value is read
+    as JSON when it parses (numbers, ``true``, lists), else kept as a string.
+    """
+    name, *parts = spec.split(":")
+    options: dict[str, Any] = {}
+    for part in parts:
+        key, eq, value = part.partition("=")
+        if not eq or not key:
+            raise LoomingError(f"method option {part!r} in {spec!r} must read key=value")
+        try:
+            options[key] = json.loads(value)
+        except ValueError:
+            options[key] = value
+    return name, options
 
 
 def quick_config(**overrides: Any) -> BenchConfig:
@@ -410,7 +434,8 @@ def _summarise(recs: list[dict[str, Any]]) -> dict[str, Any]:
 
 def run_sequence(seq: BenchSequence, method: str, cfg: BenchConfig) -> list[dict[str, Any]]:
     """Feed ``seq`` to a fresh estimator of ``method``; one record per frame."""
-    est = LoomingEstimator(cfg.camera, cfg.window_px, method=method)
+    name, options = parse_method_spec(method)
+    est = LoomingEstimator(cfg.camera, cfg.window_px, method=name, **options)
     s_true = seq.log_scale_true
     recs = []
     for k, frame in enumerate(seq.frames):

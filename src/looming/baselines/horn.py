@@ -44,7 +44,9 @@ import numpy as np
 
 from .common import ScaleStep, ScaleStepMethod, central_window, pyramid
 
-__all__ = ["HornConfig", "horn_log_scale", "HornMethod"]
+__all__ = ["MODELS", "HornConfig", "horn_log_scale", "HornMethod"]
+
+MODELS = ("planar", "fronto", "planar_roll")
 
 
 @dataclass(frozen=True)
@@ -53,9 +55,12 @@ class HornConfig:
 
     Attributes
     ----------
-    model : {"planar", "fronto"}
+    model : {"planar", "fronto", "planar_roll"}
         ``"planar"``: unknowns ``(C, P, Q)`` (Horn et al. case 3, any plane);
-        ``"fronto"``: ``C`` only (case 1, plane perpendicular to the axis).
+        ``"fronto"``: ``C`` only (case 1, plane perpendicular to the axis);
+        ``"planar_roll"``: ``(C, P, Q)`` and a roll rate ``omega`` about the
+        optical axis, ``+ omega (x E_y - y E_x)`` in the constraint (an
+        extension: Horn et al. treat translation only).
     levels : int
         Pyramid levels (1: single scale, valid for expansions of about 2 %
         per frame or less with a 200 px window).
@@ -124,10 +129,11 @@ def _warp_level(cur_l: np.ndarray, H: np.ndarray, n_win: int, level: int, c0_win
 
 
 def _residual_motion(prev: np.ndarray, cur_w: np.ndarray, ok: np.ndarray, X: np.ndarray, Y: np.ndarray, model: str) -> tuple[np.ndarray, float, float]:
-    """Least-squares ``(C, P, Q)`` of ``G (C + P x + Q y) + E_t = 0`` on one pyramid level.
+    """Least-squares ``(C, P, Q, omega)`` of ``G (C + P x + Q y) + omega (x E_y - y E_x) + E_t = 0`` on one pyramid level.
 
-    ``X, Y`` are the pixels' centred coordinates in this level's units.  Returns
-    the parameters, the RMS gradient and the RMS of ``E_t`` over the used pixels.
+    ``X, Y`` are the pixels' centred coordinates in this level's units; the
+    unknowns not in ``model`` are 0.  Returns the parameters, the RMS gradient
+    and the RMS of ``E_t`` over the used pixels.
     """
     # brightness derivatives: central differences of the mean of the two images, their difference (Horn's averaging)
     mean = 0.5 * (prev + cur_w)
@@ -138,17 +144,21 @@ def _residual_motion(prev: np.ndarray, cur_w: np.ndarray, ok: np.ndarray, X: np.
     sel = ok.copy()
     sel[0, :] = sel[-1, :] = sel[:, 0] = sel[:, -1] = False
     if not sel.any():
-        return np.zeros(3), 0.0, 0.0
+        return np.zeros(4), 0.0, 0.0
     x, y = X[sel], Y[sel]
     G = x * ex[sel] + y * ey[sel]
     rhs = -(cur_w[sel] - prev[sel]).astype(np.float64)
-    A = G[:, None] if model == "fronto" else np.stack([G, G * x, G * y], axis=1)
+    if model == "fronto":
+        A = G[:, None]
+    elif model == "planar":
+        A = np.stack([G, G * x, G * y], axis=1)
+    else:  # planar_roll: a rotation by omega moves (x, y) by omega (-y, x)
+        A = np.stack([G, G * x, G * y, x * ey[sel] - y * ex[sel]], axis=1)
     AtA = A.T @ A
     if not np.trace(AtA) > 0:
-        return np.zeros(3), 0.0, float(np.sqrt(np.mean(rhs**2)))
+        return np.zeros(4), 0.0, float(np.sqrt(np.mean(rhs**2)))
     theta = np.linalg.solve(AtA + 1e-12 * np.trace(AtA) * np.eye(A.shape[1]), A.T @ rhs)
-    if model == "fronto":
-        theta = np.array([theta[0], 0.0, 0.0])
+    theta = np.concatenate([theta, np.zeros(4 - len(theta))])  # (C, P, Q, omega)
     grad_rms = float(np.sqrt(np.mean(ex[sel] ** 2 + ey[sel] ** 2)))
     et_rms = float(np.sqrt(np.mean(rhs**2)))
     return theta, grad_rms, et_rms
@@ -170,15 +180,19 @@ def _refine_level(
     n = 0
     for n in range(1, config.iterations + 1):
         cur_w, ok = _warp_level(cur_l, H, n_win, level, c0_win, c0_patch)
-        (C, P, Q), grad_rms, et_rms = _residual_motion(prev_l, cur_w, ok, X, Y, config.model)
+        (C, P, Q, w), grad_rms, et_rms = _residual_motion(prev_l, cur_w, ok, X, Y, config.model)
         if n == 1:
             et_first = et_rms
-        # the residual motion x -> x (1 + C + P x + Q y) as an exact member of the warp group
-        H = H @ np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [-P / k, -Q / k, 1.0 - C]])
-        H = H / H[0, 0]
-        if not np.all(np.isfinite(H)) or H[2, 2] <= 0:
+        # the residual motion x -> R(w) x (1 + C + P x + Q y) as an exact member of the warp group
+        cw, sw = math.cos(w), math.sin(w)
+        H = H @ np.array([[cw, -sw, 0.0], [sw, cw, 0.0], [-P / k, -Q / k, 1.0 - C]])
+        det2 = float(np.linalg.det(H[:2, :2]))
+        if not det2 > 0 or not np.all(np.isfinite(H)):
             return None, grad_rms, et_first, et_rms, n
-        if max(abs(C), abs(P) * half, abs(Q) * half) < config.tol:
+        H = H / math.sqrt(det2)  # keep the upper-left block a pure rotation
+        if H[2, 2] <= 0:
+            return None, grad_rms, et_first, et_rms, n
+        if max(abs(C), abs(P) * half, abs(Q) * half, abs(w) * half) < config.tol:
             break
     return H, grad_rms, et_first, et_rms, n
 
@@ -203,8 +217,8 @@ def horn_log_scale(prev_patch: np.ndarray, cur_patch: np.ndarray, window_px: int
     """
     if prev_patch.shape != cur_patch.shape or prev_patch.ndim != 2 or prev_patch.shape[0] != prev_patch.shape[1]:
         raise ValueError(f"patches must be equal squares, got {prev_patch.shape} and {cur_patch.shape}")
-    if config.model not in ("planar", "fronto"):
-        raise ValueError(f"model must be 'planar' or 'fronto', got {config.model!r}")
+    if config.model not in MODELS:
+        raise ValueError(f"model must be one of {', '.join(MODELS)}, got {config.model!r}")
     if config.blur_sigma_px > 0:
         prev_patch = cv2.GaussianBlur(prev_patch, (0, 0), config.blur_sigma_px)
         cur_patch = cv2.GaussianBlur(cur_patch, (0, 0), config.blur_sigma_px)
@@ -241,13 +255,16 @@ def horn_log_scale(prev_patch: np.ndarray, cur_patch: np.ndarray, window_px: int
     if abs(s) > config.max_abs_log_scale:
         return ScaleStep.invalid(f"Horn estimate diverged (|ln m| = {abs(s):.2f})", iterations=n_iter)
     slant = tilt = math.nan
-    if config.model == "planar" and config.focal_px and abs(1.0 - H[2, 2]) > 1e-6:
+    if config.model != "fronto" and config.focal_px and abs(1.0 - H[2, 2]) > 1e-6:
         # b = a (p, q) / f with a = 1 - alpha (module docstring); depth Z = Z0 + p X + q Y.
         p, q = config.focal_px * H[2, :2] / (1.0 - H[2, 2])
         slant = math.atan(math.hypot(p, q))
         tilt = math.atan2(q, p)  # direction in which depth grows, as plane_from_slant_tilt's tilt_rad
     conf = 0.0 if not et0 > 0 else float(np.clip(1.0 - (et_rms / et0) ** 2, 0.0, 1.0))
-    extras = {"iterations": n_iter, "grad_rms": grad_rms, "et_rms": et_rms, "b_x": float(H[2, 0]), "b_y": float(H[2, 1])}
+    extras = {
+        "iterations": n_iter, "grad_rms": grad_rms, "et_rms": et_rms, "b_x": float(H[2, 0]), "b_y": float(H[2, 1]),
+        "roll_rad": math.atan2(H[1, 0], H[0, 0]),
+    }
     return ScaleStep(s, confidence=conf, slant_rad=slant, tilt_rad=tilt, extras=extras)
 
 
@@ -263,6 +280,10 @@ class HornMethod(ScaleStepMethod):
 
     def __init__(self, camera, window_px, config=None, **options):  # noqa: ANN001
         super().__init__(camera, window_px, config, **options)
+        if self.config.model not in MODELS:
+            from ..types import LoomingError
+
+            raise LoomingError(f"method 'horn': model must be one of {', '.join(MODELS)}, got {self.config.model!r}")
         if self.config.focal_px is None:
             from dataclasses import replace
 
