@@ -23,7 +23,7 @@ Run::
     .venv/bin/python benchmarks/video_free_camera.py                 # robust (if installed) and paper
     .venv/bin/python benchmarks/video_free_camera.py --methods paper,ecc_affine --textures blobs
     .venv/bin/python benchmarks/video_free_camera.py --methods 'paper:use_image_slant_rate=False'
-    .venv/bin/python benchmarks/video_free_camera.py --json results/video_free_camera.json
+    .venv/bin/python benchmarks/video_free_camera.py --json results/video_free_camera.json --hard
     .venv/bin/python benchmarks/video_free_camera.py --write-video results/free_camera.mp4 --textures brick
 """
 
@@ -39,6 +39,7 @@ import numpy as np
 
 from looming import LoomingEstimator, available_methods
 from looming.fixation import VideoLoomingEstimator
+from looming.render import CameraEffects
 from looming.video import FreeCameraScene
 
 # (label, scene keywords): drift up to ~150 px, yaw up to 10 degrees
@@ -48,6 +49,9 @@ MOTIONS = [
     ("heading3.5 left+yaw5 slant30", dict(heading_deg=3.5, drift_dir_deg=180.0, yaw_deg=5.0, slant_deg=30.0, tilt_deg=90.0)),
     ("heading6 down, yaw-5 slant45", dict(heading_deg=6.0, drift_dir_deg=90.0, yaw_deg=-5.0, slant_deg=45.0, tilt_deg=0.0)),
 ]
+# beyond the target: the same yaw with a 30 degree roll, exposure flicker of +-20 %, blur and noise
+HARD = ("yaw10 roll30 flicker noise", dict(yaw_deg=10.0, roll_deg=30.0, gain_flicker=0.2,
+                                           effects=CameraEffects(blur_sigma_px=0.7, noise_sigma=2.0 / 255.0)))
 ROI_PX = 440  # render only this square around the point (the tracker and the window stay inside)
 
 
@@ -148,6 +152,7 @@ def main(argv: list[str] | None = None) -> int:
                     help="comma-separated; a method may take options: 'paper:use_image_slant_rate=False;average=3'")
     ap.add_argument("--textures", default="blobs,gravel,brick")
     ap.add_argument("--json", default=None, help="write the figures to this JSON file")
+    ap.add_argument("--hard", action="store_true", help="add a sequence with roll, exposure flicker, blur and noise (not pooled)")
     ap.add_argument("--plot", default=None, metavar="PATH.png",
                     help="plot estimates against the truth for the first texture's yaw10 sequence (first method)")
     ap.add_argument("--write-video", default=None, metavar="PATH.mp4",
@@ -163,7 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     rows: dict[str, list] = {m: [] for m in methods}
     t0 = time.time()
     for tex in textures:
-        for label, kw in MOTIONS:
+        for label, kw in MOTIONS + ([HARD] if args.hard else []):
             scene = FreeCameraScene(texture=tex, roi_px=ROI_PX, **kw)
             frames = list(scene.frames())
             centred = list(FreeCameraScene(texture=tex, roi_px=ROI_PX, fixate=True, **kw).frames())
@@ -172,8 +177,9 @@ def main(argv: list[str] | None = None) -> int:
                 if args.plot and method == methods[0] and tex == textures[0] and label == MOTIONS[0][0]:
                     plot_series(args.plot, r["series"], f"{method}, {tex}, free camera yawing 10 deg (point drifts {r['max_drift_px']:.0f} px)")
                 med = {k: float(np.median(v)) if v else math.nan for k, v in r["errors"].items()}
-                for k in pooled[method]:
-                    pooled[method][k] += r["errors"][k]
+                if (label, kw) != HARD:  # the pooled figure is over the target motions only
+                    for k in pooled[method]:
+                        pooled[method][k] += r["errors"][k]
                 rows[method].append({"texture": tex, "motion": label, **{f"median_rel_err_{k}": v for k, v in med.items()},
                                      **{k: r[k] for k in ("valid_fraction", "max_drift_px", "max_track_err_px", "lost_frames")}})
                 print(f"{method:<12} {tex:<8} {label:<30} {r['max_drift_px']:>5.0f}px {r['max_track_err_px']:>5.2f}px "

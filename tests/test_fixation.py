@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from looming import LoomingError, available_methods
 from looming.fixation import (
@@ -17,7 +19,7 @@ from looming.fixation import (
     virtual_fixation_frame,
     virtual_fixation_homography,
 )
-from looming.geometry import Camera, CameraPose, plane_from_slant_tilt, rotation_about_axis
+from looming.geometry import Camera, CameraPose, looming_from_range_fn, plane_from_slant_tilt, rotation_about_axis
 from looming.render import CameraEffects, apply_effects, render_plane
 from looming.textures import load_texture
 from looming.video import FreeCameraScene
@@ -42,6 +44,22 @@ def test_homography_worked_by_hand():
     R = rotation_fixating(cam, (100.0, 400.0))
     np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-12)
     np.testing.assert_allclose(R @ cam.ray_cam((100.0, 400.0)), (0, 0, 1), atol=1e-12)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    x=st.floats(0, 1919), y=st.floats(0, 1079), f=st.floats(200.0, 4000.0),
+    cx=st.floats(900, 1020), cy=st.floats(480, 600),
+)
+def test_homography_fixates_any_point(x, y, f, cx, cy):
+    cam = Camera(1920, 1080, f, cx, cy)
+    H = virtual_fixation_homography(cam, (x, y))
+    np.testing.assert_allclose(_apply(H, (x, y)), (cx, cy), atol=1e-6)
+    R = rotation_fixating(cam, (x, y))
+    assert np.linalg.det(R) == pytest.approx(1.0)
+    # the smallest rotation: it turns by exactly the angle between the ray and the axis
+    angle = math.acos(np.clip((np.trace(R) - 1) / 2, -1, 1))
+    assert angle == pytest.approx(math.acos(cam.ray_cam((x, y))[2]), abs=1e-7)
 
 
 def test_virtual_frame_is_the_view_of_the_turned_camera():
@@ -197,3 +215,16 @@ def test_core_imports_no_cli_or_plotting():
     code = "import sys, looming.fixation, looming.video; print(sorted(m for m in ('matplotlib', 'typer', 'rich') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def test_free_camera_scene_ground_truth_by_hand():
+    cam = Camera(512, 512, 800.0)
+    sc = FreeCameraScene(camera=cam, yaw_deg=10.0)  # heading 0: straight at P, 20 mm per 1 s frame
+    t = 15.0
+    yaw = math.radians(10.0) * t / 30.0
+    assert sc.point_xy_at(t) == pytest.approx((cam.cx - 800.0 * math.tan(yaw), cam.cy), abs=1e-9)
+    assert sc.range_at(t) == pytest.approx(1000.0 - 20.0 * t)
+    # -(dR/dt)/R = 20 / R; yaw does not change it (section 2.1 of the paper)
+    assert looming_from_range_fn(sc.range_at, t) == pytest.approx(20.0 / 700.0, rel=1e-6)
+    fix = FreeCameraScene(camera=cam, yaw_deg=10.0, heading_deg=7.0, fixate=True)
+    assert fix.point_xy_at(t) == pytest.approx(cam.principal_point, abs=1e-9)

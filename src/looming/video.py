@@ -30,7 +30,7 @@ import math
 import os
 import re
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Iterable, Iterator
 
@@ -530,7 +530,11 @@ class FreeCameraScene:
     point ``P = (0, 0, start_mm)``.  It moves ``step_mm`` per frame (1 s) in
     a direction ``heading_deg`` away from ``P`` (towards ``drift_dir_deg`` in
     the image; the point then drifts outwards as the camera approaches) and
-    yaws linearly to ``yaw_deg`` (about its own y axis) by the last frame.
+    yaws linearly to ``yaw_deg`` (about its own y axis) and rolls linearly to
+    ``roll_deg`` (about its optical axis) by the last frame.  ``effects`` are
+    applied to every frame, with the gain multiplied by
+    ``1 + gain_flicker sin(k)`` in frame ``k`` (exposure changing from frame
+    to frame).
     With ``fixate=True`` the camera instead turns each frame so that ``P``
     sits exactly on the principal point: the perfect gimbal, for comparison.
 
@@ -547,6 +551,8 @@ class FreeCameraScene:
     heading_deg: float = 0.0
     drift_dir_deg: float = 0.0
     yaw_deg: float = 0.0
+    roll_deg: float = 0.0
+    gain_flicker: float = 0.0
     fixate: bool = False
     start_mm: float = 1000.0
     step_mm: float = 20.0
@@ -578,6 +584,8 @@ class FreeCameraScene:
         c = self._heading() * self.step_mm * t_s
         T = max(self.n_frames - 1, 1)
         R = rotation_about_axis((0.0, 1.0, 0.0), math.radians(self.yaw_deg) * t_s / T).T
+        if self.roll_deg:
+            R = rotation_about_axis((0.0, 0.0, 1.0), math.radians(self.roll_deg) * t_s / T) @ R
         pose = CameraPose(R_cam_from_world=R, center_world=c)
         if self.fixate:
             from .fixation import rotation_fixating
@@ -608,7 +616,10 @@ class FreeCameraScene:
             if self.roi_px is not None:
                 h = self.roi_px // 2
                 roi = (int(xy[0]) - h, int(xy[1]) - h, int(xy[0]) + h, int(xy[1]) + h)
-            img = render_plane(cam, tex, plane, pose, supersample=self.supersample, roi=roi, effects=self.effects, rng=rng)
+            fx = self.effects
+            if self.gain_flicker:
+                fx = replace(fx or CameraEffects(), gain=(fx or CameraEffects()).gain * (1.0 + self.gain_flicker * math.sin(k)))
+            img = render_plane(cam, tex, plane, pose, supersample=self.supersample, roi=roi, effects=fx, rng=rng)
             yield FreeCameraFrame(
                 index=k, t_s=t, image=img, point_xy=xy, range_mm=self.range_at(t),
                 looming_true_per_s=looming_from_range_fn(self.range_at, t), pose=pose,
