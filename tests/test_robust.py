@@ -295,3 +295,13 @@ def test_core_imports_no_plotting_or_cli():
     code = "import sys, looming.robust; print('matplotlib' in sys.modules, 'typer' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]
+
+
+def test_blurred_noisy_camera_with_known_blur():
+    """A 1.5 px Gaussian defocus and 4/255 noise: with the blur declared, the band stops where the
+    blur leaves a quarter of the power and the rest is whitened (seen: under 1 %)."""
+    from looming.render import CameraEffects
+
+    scene = ApproachScene("gravel", end_mm=700.0, supersample=2, effects=CameraEffects(blur_sigma_px=1.5, noise_sigma=4 / 255))
+    res = run((scene, list(scene.frames())), blur_sigma_px=1.5)
+    assert np.median(rel_errors(res)) < 0.05

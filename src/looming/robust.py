@@ -173,10 +173,14 @@ class RobustConfig:
         Minimum RMS contrast in the band, relative to the mean brightness,
         for the window to count as textured.
     max_fine_ratio : float
-        A window whose spectral energy at wavelengths finer than
-        ``min_wavelength_px`` exceeds this multiple of the band's energy is
-        taken as pixel noise (white noise: about 4.3; the suite's textures at
-        1000 mm: below 0.2).
+        A window whose mean spectral power per DFT cell at wavelengths finer
+        than ``min_wavelength_px`` exceeds this multiple of the band's is taken
+        as pixel noise (white noise: 1; the suite's textures: below 0.15).
+    blur_sigma_px : float
+        Known Gaussian blur of the camera (px, standard deviation), divided out
+        of the spectrum.  A blur fixed in the image pulls the measured shift
+        toward zero (1.5 px of unmodelled blur: 12-16 % low); 0 assumes only
+        the pixel's own box blur, which the 4 px band limit keeps small.
     min_match_corr : float
         Minimum correlation between the matched log-spectra of two frames.
     use_image_slant_rate : bool
@@ -204,7 +208,8 @@ class RobustConfig:
     history: int = 4
     iterations: int = 2
     min_contrast: float = 0.01
-    max_fine_ratio: float = 1.0
+    max_fine_ratio: float = 0.5
+    blur_sigma_px: float = 0.0
     min_match_corr: float = 0.3
     use_image_slant_rate: bool = True
     slant_frames: int = 5
@@ -222,6 +227,8 @@ class RobustConfig:
                 raise LoomingError(f"{name} must be an integer >= {lo}, got {v!r}")
         if self.n_orient % 4:
             raise LoomingError(f"n_orient must be a multiple of 4, got {self.n_orient!r}")
+        if not (np.isfinite(self.blur_sigma_px) and self.blur_sigma_px >= 0):
+            raise LoomingError(f"blur_sigma_px must be >= 0, got {self.blur_sigma_px!r}")
         if not (1.0 <= self.dft_pad <= 2.0):
             raise LoomingError(f"dft_pad must be in [1, 2], got {self.dft_pad!r}")
 
@@ -252,6 +259,8 @@ class _Grid:
     pool: Any  # scipy.sparse (n_orient * n_u_ext, dft * dft // 2): DFT power -> log-polar samples
     band_mask: np.ndarray  # (dft * dft // 2,) 1 on the band's cells
     low_mask: np.ndarray  # 1 on the cells up to the band's finest frequency
+    n_band_cells: float
+    n_fine_cells: float
     area_w: np.ndarray  # (n_orient, n_u_ext): d^2 omega per sample (k^2 du dphi)
     ellipse_basis: np.ndarray  # (n_orient, 3): 1, cos 2phi, sin 2phi
     ellipse_pinv: np.ndarray
@@ -326,8 +335,22 @@ def _grid(n: int, min_wavelength_px: float, max_wavelength_frac: float, n_log_ra
     low_mask.flags.writeable = False
     return _Grid(
         n=n, dft=dft, u=u, phi=phi, du=du, band=slice(m_lo, m_lo + n_log_radius), pool=pool,
-        band_mask=band_mask, low_mask=low_mask, ellipse_basis=basis, ellipse_pinv=np.linalg.pinv(basis),
+        band_mask=band_mask, low_mask=low_mask, n_band_cells=float(band_mask.sum()),
+        n_fine_cells=float(band_mask.size - low_mask.sum()), ellipse_basis=basis, ellipse_pinv=np.linalg.pinv(basis),
         area_w=area_w, cos2=np.cos(2 * phi)[:, None], sin2=np.sin(2 * phi)[:, None],
+    )
+
+
+def _min_wavelength_px(config: RobustConfig) -> float:
+    """Finest wavelength of the band: ``min_wavelength_px``, or where a known Gaussian blur
+    leaves a quarter of the power (``MTF^2 = 1/4``: ``2 pi sigma / sqrt(ln 4)``), whichever is coarser."""
+    return max(float(config.min_wavelength_px), 2 * math.pi * float(config.blur_sigma_px) / math.sqrt(math.log(4.0)))
+
+
+def _config_grid(window_px: int, config: RobustConfig) -> _Grid:
+    return _grid(
+        int(window_px), _min_wavelength_px(config), float(config.max_wavelength_frac), int(config.n_log_radius),
+        int(config.n_orient), float(config.dft_pad),
     )
 
 
@@ -385,8 +408,9 @@ class LogPolarSpectrum:
     contrast : float
         RMS contrast of the window in the band, relative to its mean brightness.
     fine_ratio : float
-        Spectral energy at wavelengths finer than the band over the band's
-        energy (white noise: about 4; rendered and natural textures: < 0.3).
+        Mean spectral power per DFT cell at wavelengths finer than the band
+        over that in the band (white noise: about 1; rendered and natural
+        textures: below 0.15).
     valid : bool
     reason : str
     """
@@ -440,7 +464,7 @@ def window_spectrum(
         ``valid=False`` with a reason for a window that leaves the image, is
         not finite, is (nearly) constant, or whose spectrum is white like noise.
     """
-    grid = _grid(int(window_px), float(config.min_wavelength_px), float(config.max_wavelength_frac), int(config.n_log_radius), int(config.n_orient), float(config.dft_pad))
+    grid = _config_grid(int(window_px), config)
     empty = np.zeros((grid.phi.size, grid.u.size))
     d = grid.dft
     # The enlargement is a prediction (errors of 30 % in ln m do not change the result):
@@ -469,13 +493,19 @@ def window_spectrum(
     cv2.scaleAdd(hann, -mean, zc, dst=zc)  # (crop - weighted mean) * hann
     pw = _half_power(z).ravel()
     samp = (grid.pool @ pw).reshape(grid.phi.size, grid.u.size)
+    fine_ratio = 0.0
     if check:
         e_band = float(pw @ grid.band_mask)
-        fine_ratio = (float(pw.sum()) - float(pw @ grid.low_mask)) / e_band if e_band > 0 else math.inf
-    else:
-        fine_ratio = 0.0
+        # mean power per DFT cell finer than the band over that in the band (white noise: 1)
+        e_fine = float(pw.sum()) - float(pw @ grid.low_mask)
+        fine_ratio = (e_fine / grid.n_fine_cells) / (e_band / grid.n_band_cells) if e_band > 0 else math.inf
     # Normalise: power per unit window area (so that enlarging the window does not change the level) / mean^2.
     samp = samp.astype(np.float64) / (mean * mean * w2sum)
+    if config.blur_sigma_px > 0:
+        # Whiten a known Gaussian blur (fixed in the image, it would pin the shift): P / MTF^2.
+        # The band stops where MTF^2 = 1/4 (_min_wavelength_px), so noise is lifted at most 4 x.
+        nu = np.exp(grid.u) / grid.n  # cycles per pixel
+        samp = samp * np.exp(np.minimum((2 * math.pi * config.blur_sigma_px * nu) ** 2, 30.0))[None, :]
     band = samp[:, grid.band]
     # Parseval: sum over DFT cells of |F|^2 / (d^2 sum w^2) is the weighted variance.
     var_band = float(2.0 * (band * grid.area_w[:, grid.band]).sum() / (d * d))
@@ -488,7 +518,7 @@ def window_spectrum(
     if not fine_ratio <= config.max_fine_ratio:
         return LogPolarSpectrum(
             q, samp, grid, ws, contrast, fine_ratio, False,
-            f"window looks like pixel noise (energy finer than {config.min_wavelength_px:g} px is {fine_ratio:.2f} x the band's > {config.max_fine_ratio})",
+            f"window looks like pixel noise (spectral power finer than {config.min_wavelength_px:g} px is {fine_ratio:.2f} x the band's > {config.max_fine_ratio})",
         )
     return LogPolarSpectrum(q, samp, grid, ws, contrast, fine_ratio, True)
 
@@ -918,7 +948,7 @@ class RobustMethod:
         elif options:
             raise LoomingError("give either config or options for method 'robust', not both")
         self.camera, self.window_px, self.config = camera, int(window_px), config
-        _grid(self.window_px, float(config.min_wavelength_px), float(config.max_wavelength_frac), int(config.n_log_radius), int(config.n_orient), float(config.dft_pad))
+        _config_grid(self.window_px, config)
         self.reset()
 
     def reset(self) -> None:
