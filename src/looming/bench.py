@@ -75,6 +75,7 @@ __all__ = [
     "plot_bench",
     "markdown_table",
     "format_percent",
+    "format_value",
 ]
 
 CONDITIONS = ("standard", "large_steps", "noise_blur", "roll", "dynamic_texture", "low_contrast")
@@ -499,11 +500,17 @@ def _fmt(x: float | None, scale: float = 1.0, digits: int = 1) -> str:
     return "-" if x is None else f"{x * scale:.{digits}f}"
 
 
-def format_percent(x: float | None) -> str:
-    """A fraction as a percentage: two decimals below 1 %, one above, ``-`` for None."""
+def format_value(x: float | None, scale: float = 1.0) -> str:
+    """``x * scale`` with two decimals below 1 and one above; ``-`` for None."""
     if x is None:
         return "-"
-    return f"{100 * x:.2f}" if abs(x) < 0.01 else f"{100 * x:.1f}"
+    v = x * scale
+    return f"{v:.2f}" if abs(v) < 1.0 else f"{v:.1f}"
+
+
+def format_percent(x: float | None) -> str:
+    """A fraction as a percentage (see :func:`format_value`)."""
+    return format_value(x, 100.0)
 
 
 def markdown_table(rows: Sequence[BenchRow]) -> str:
@@ -514,7 +521,7 @@ def markdown_table(rows: Sequence[BenchRow]) -> str:
     ]
     for r in rows:
         lines.append(
-            f"| {r.condition} | {r.method} | {format_percent(r.median_rel_err)} | {_fmt(r.mid_err_1e4)} | "
+            f"| {r.condition} | {r.method} | {format_percent(r.median_rel_err)} | {format_value(r.mid_err_1e4)} | "
             f"{_fmt(r.valid_fraction, 100, 0)} | {_fmt(r.ms_per_frame)} |"
         )
     return "\n".join(lines) + "\n"

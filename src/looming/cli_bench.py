@@ -83,7 +83,7 @@ def _print_table(result) -> None:  # noqa: ANN001
     from rich.console import Console
     from rich.table import Table
 
-    from .bench import format_percent
+    from .bench import format_percent, format_value
 
     t = Table(title="looming bench (200 x 200 window, f = 800 px)", caption="median relative looming error; MiD = |ln m_est - ln m_true| x 1e4")
     for col, just in (("condition", "left"), ("method", "left"), ("rel err %", "right"), ("MiD", "right"), ("valid %", "right"), ("ms/frame", "right")):
@@ -96,7 +96,7 @@ def _print_table(result) -> None:  # noqa: ANN001
         t.add_row(
             r.condition, r.method,
             format_percent(r.median_rel_err),
-            "-" if r.mid_err_1e4 is None else f"{r.mid_err_1e4:.1f}",
+            format_value(r.mid_err_1e4),
             f"{100 * r.valid_fraction:.0f}",
             "-" if r.ms_per_frame is None else f"{r.ms_per_frame:.1f}",
         )
