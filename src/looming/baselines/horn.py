@@ -28,6 +28,11 @@ a group under composition, so the increments compose exactly; the per-frame
 linear magnification at the fixated point is ``1/alpha`` and the log scale
 ``s = -ln(alpha)``.
 
+Horn et al. treat translation only; a camera that also rolls about its axis
+by ``omega`` adds ``omega (x E_y - y E_x)`` to the constraint, which
+``model="planar_roll"`` (not the default) estimates too, the warp then being
+``x' = R(omega) x / (alpha + b.x)`` (still a group).
+
 References
 ----------
 B. K. P. Horn, Y. Fang and I. Masaki, "Time to contact relative to a planar
