@@ -91,7 +91,10 @@ class HeadConfig:
     Attributes
     ----------
     scan_amplitude_rad : float
-        The scan sweeps the pan angle over ``[-a, a]`` about the vehicle's heading.
+        The scan sweeps the pan angle over ``[c - a, c + a]`` where ``c`` is the
+        direction the controller is steering to, relative to the heading.
+    scan_center_limit_rad : float
+        Bound on ``|c|``.
     scan_rate_rad_s : float
         Pan speed while scanning.
     tilt_rad : float
@@ -100,13 +103,14 @@ class HeadConfig:
         Perception frames per fixation.
     """
 
-    scan_amplitude_rad: float = math.radians(45.0)
+    scan_amplitude_rad: float = math.radians(40.0)
+    scan_center_limit_rad: float = math.radians(40.0)
     scan_rate_rad_s: float = math.radians(110.0)
     tilt_rad: float = math.radians(9.0)
     fixation_frames: int = 6
 
     def __post_init__(self) -> None:
-        _positive(self, "scan_amplitude_rad", "scan_rate_rad_s")
+        _positive(self, "scan_amplitude_rad", "scan_rate_rad_s", "scan_center_limit_rad")
         if not isinstance(self.fixation_frames, int) or self.fixation_frames < 2:
             raise LoomingError(f"fixation_frames must be an integer >= 2, got {self.fixation_frames!r}")
 
@@ -182,12 +186,17 @@ class ControllerConfig:
         Yaw rate per radian of heading error.
     attitude_gain_per_s : float
         Roll/pitch/height hold gain.
+    range_factor : float
+        The controller places an obstacle at this fraction of the range that its
+        looming implies (``R = v cos(beta) / L``); below 1 is a safety margin for
+        a looming that runs low.
     forget_behind_m : float
         An obstacle this far behind the vehicle (along the direction to the goal,
         beyond its radius) is passed and forgotten.
     """
 
     looming_threshold_per_s: float = 0.13
+    range_factor: float = 0.75
     clearance_m: float = 0.3
     lookahead_m: float = 3.0
     heading_gain_per_s: float = 2.5
@@ -195,7 +204,7 @@ class ControllerConfig:
     forget_behind_m: float = 0.5
 
     def __post_init__(self) -> None:
-        _positive(self, "looming_threshold_per_s", "lookahead_m", "heading_gain_per_s", "attitude_gain_per_s", "forget_behind_m")
+        _positive(self, "looming_threshold_per_s", "lookahead_m", "heading_gain_per_s", "attitude_gain_per_s", "forget_behind_m", "range_factor")
         if not math.isfinite(self.clearance_m) or self.clearance_m < 0:
             raise LoomingError(f"clearance_m must be >= 0, got {self.clearance_m!r}")
 

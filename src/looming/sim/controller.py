@@ -51,12 +51,16 @@ class Track:
         return d
 
 
-def obstacle_from_sighting(sighting: Sighting, cam_xy_m: np.ndarray, speed_m_s: float, heading_rad: float, max_range_m: float = 12.0) -> tuple[np.ndarray, float] | None:
+def obstacle_from_sighting(
+    sighting: Sighting, cam_xy_m: np.ndarray, speed_m_s: float, heading_rad: float, max_range_m: float = 12.0, range_factor: float = 1.0
+) -> tuple[np.ndarray, float] | None:
     """Axis position and radius of a static obstacle from one sighting and the own speed.
 
     Eq. (1) with the own velocity ``v`` toward bearing ``heading_rad``:
     ``R = v cos(beta) / L``; None when the looming says it is not approached
-    (``L <= 0``) or it lies beyond ``max_range_m``.
+    (``L <= 0``) or it lies beyond ``max_range_m``.  ``range_factor < 1`` plans
+    with the obstacle nearer than measured (a margin for a method whose looming
+    runs high... or low: a looming underestimated by ``1 - f`` is compensated by ``f``).
     """
     if not sighting.valid or not math.isfinite(sighting.looming_per_s):
         return None
@@ -65,7 +69,7 @@ def obstacle_from_sighting(sighting: Sighting, cam_xy_m: np.ndarray, speed_m_s: 
     L = sighting.looming_per_s
     if L <= 1e-6 or closing <= 1e-6:
         return None
-    R = closing / L
+    R = range_factor * closing / L
     s = math.sin(min(sighting.half_width_rad, 1.2))
     D = R / (1.0 - s)
     if D > max_range_m:
@@ -153,7 +157,7 @@ class ThreatMap:
         self.tracks, self._next = [], 0
 
     def add(self, sighting: Sighting, cam_xy_m: np.ndarray, speed_m_s: float, heading_rad: float) -> Track | None:
-        est = obstacle_from_sighting(sighting, cam_xy_m, speed_m_s, heading_rad)
+        est = obstacle_from_sighting(sighting, cam_xy_m, speed_m_s, heading_rad, range_factor=self.config.range_factor)
         if est is None:
             return None
         xy, r = est

@@ -167,6 +167,9 @@ class ClosedLoop:
         new: list[Sighting] = []
         render = self.frame_hook is not None or cfg.perception.mode == "measured"
         if self.steps % every == 0:
+            if self.decision is not None:  # scan about where the vehicle is going
+                lim = cfg.head.scan_center_limit_rad
+                self.perception.scanner.center_rad = float(np.clip(math.remainder(self.decision.heading_rad - self.yaw_rad, 2 * math.pi), -lim, lim))
             rgb = self.sim.render() if render else None
             self.last_rgb = rgb
             dt = cfg.dt_s * every
@@ -210,7 +213,13 @@ class ClosedLoop:
         tw[:3] = np.clip(tw[:3], -v.max_speed_m_s, v.max_speed_m_s)
         tw[3:] = np.clip(tw[3:], -v.max_rate_rad_s, v.max_rate_rad_s)
         p0 = self.sim.pos_m.copy()
+        yaw0 = self.yaw_rad
         self.sim.step(tw, self.config.dt_s, tilt_rad=self.config.head.tilt_rad)
+        if getattr(self.perception, "mode", "scan") == "fixate":
+            # gaze stabilisation (the vestibulo-ocular reflex): while fixating, the head
+            # turns back by the vehicle's own yaw change, so the fixated point stays put
+            pan = self.perception.stabilise(math.remainder(self.yaw_rad - yaw0, 2 * math.pi))
+            self.sim.set_head(pan, self.config.head.tilt_rad)
         self.vel_world = (self.sim.pos_m - p0) / self.config.dt_s
         self.speed_m_s = float(max(0.0, tw[0]))
         self.path_length_m += float(np.linalg.norm(self.sim.pos_m[:2] - p0[:2]))

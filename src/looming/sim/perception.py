@@ -143,20 +143,24 @@ def run_at(runs: list[tuple[int, int]], x: float, tolerance_px: float) -> tuple[
 
 
 class _Scanner:
-    """The triangle-wave pan scan shared by the perception modes."""
+    """The triangle-wave pan scan shared by the perception modes: it sweeps
+    ``center_rad +- scan_amplitude_rad`` (``center_rad``, relative to the body, is
+    where the vehicle is about to go; the loop sets it)."""
 
     def __init__(self, head: HeadConfig) -> None:
         self.head = head
         self.pan_rad = 0.0
         self.direction = 1.0
+        self.center_rad = 0.0
 
     def advance(self, dt_s: float) -> float:
         a = self.head.scan_amplitude_rad
         self.pan_rad += self.direction * self.head.scan_rate_rad_s * dt_s
-        if self.pan_rad > a:
-            self.pan_rad, self.direction = 2 * a - self.pan_rad, -1.0
-        elif self.pan_rad < -a:
-            self.pan_rad, self.direction = -2 * a - self.pan_rad, 1.0
+        lo, hi = self.center_rad - a, self.center_rad + a
+        if self.pan_rad > hi:
+            self.pan_rad, self.direction = max(lo, 2 * hi - self.pan_rad), -1.0
+        elif self.pan_rad < lo:
+            self.pan_rad, self.direction = min(hi, 2 * lo - self.pan_rad), 1.0
         return self.pan_rad
 
 
@@ -243,8 +247,16 @@ class MeasuredPerception:
         # (the robust method's Hann weighting makes the overhang count little)
         slack = 0.1 * cfg.window_px
         fully_inside = run[0] <= x_t - half + slack and x_t + half - slack <= run[1] and half <= x_t <= cam.width - half - 1
+        # measure only once the saccade has centred the obstacle: the first frame of a
+        # fixation usually sees the obstacle's side, a different patch from the next ones
+        centred = abs(x_t - cam.cx) <= 0.25 * cfg.window_px
+        if not centred and self.fix_frames == 1:
+            self.fix_frames = 0
         L = math.nan
-        if fully_inside:
+        if fully_inside and not centred:
+            self.estimator.reset()
+            self.log_scale = []
+        elif fully_inside:
             t_est = t_s
             try:
                 e = self.estimator.update(rgb, t_est, fixation_xy=(x_t, cam.cy))
@@ -278,6 +290,11 @@ class MeasuredPerception:
             sighting = self._end(t_s, yaw_rad, "")
         self.scanner.pan_rad = new_pan
         return new_pan, sighting
+
+    def stabilise(self, dyaw_rad: float) -> float:
+        """Counter-rotate the head by the vehicle's yaw change ``dyaw_rad``; returns the new pan."""
+        self.scanner.pan_rad -= dyaw_rad
+        return self.scanner.pan_rad
 
     def _inhibited(self, t_s: float, yaw_rad: float, run: tuple[int, int]) -> bool:
         """Inhibition of return: the obstacle under the window was fixated in the
@@ -350,7 +367,7 @@ class OraclePerception(NoPerception):
         for c, v, r in zip(centers_xy_m, velocities_m_s, radii_m):
             s = true_sighting(t_s, cam_xy_m, cam_vel_m_s, c, v, float(r))
             dist = float(np.linalg.norm(np.asarray(c) - cam_xy_m))
-            off = math.remainder(s.bearing_rad - yaw_rad, 2 * math.pi)
+            off = math.remainder(s.bearing_rad - yaw_rad - self.scanner.center_rad, 2 * math.pi)
             if dist - r <= self.config.sense_range_m and abs(off) <= sector + s.half_width_rad:
                 out.append(s)
         self.n_fixations += len(out)
