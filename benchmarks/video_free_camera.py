@@ -145,6 +145,25 @@ def plot_series(path: str, series: dict, title: str) -> None:
     plt.close(fig)
 
 
+def focal_sensitivity(scales: list[float], texture: str, spec: str) -> int:
+    """Median relative error with virtual fixation when the estimator's focal length is wrong by a factor."""
+    from looming.geometry import Camera
+
+    method, opts = parse_method(spec)
+    scene = FreeCameraScene(texture=texture, roi_px=ROI_PX, **dict(MOTIONS)["yaw10"])
+    frames = list(scene.frames())
+    cam = scene.camera
+    for s in scales:
+        est = VideoLoomingEstimator(Camera(cam.width, cam.height, cam.focal_px * s), 200, method, fixation=frames[0].point_xy, **opts)
+        errs = []
+        for f in frames:
+            e = est.update(f.image, f.t_s)
+            if e.valid:
+                errs.append(abs(e.looming_per_s - f.looming_true_per_s) / f.looming_true_per_s)
+        print(f"{spec} {texture} yaw10: focal x {s:g} -> median rel. error {100 * float(np.median(errs)):.2f}% ({len(errs)} valid frames)")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     default_methods = [m for m in ("robust", "paper") if m in available_methods()]
@@ -155,11 +174,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hard", action="store_true", help="add a sequence with roll, exposure flicker, blur and noise (not pooled)")
     ap.add_argument("--plot", default=None, metavar="PATH.png",
                     help="plot estimates against the truth for the first texture's yaw10 sequence (first method)")
+    ap.add_argument("--focal-scales", default=None, metavar="S1,S2,...",
+                    help="only: the yaw10 sequence of the first texture and method, the estimator given focal_px x S")
     ap.add_argument("--write-video", default=None, metavar="PATH.mp4",
                     help="only write the first texture's yaw10 sequence as an MP4 (to try `looming estimate` on) and stop")
     args = ap.parse_args(argv)
     if args.write_video:
         return write_video(args.write_video, args.textures.split(",")[0])
+    if args.focal_scales:
+        return focal_sensitivity([float(v) for v in args.focal_scales.split(",")], args.textures.split(",")[0], args.methods.split(",")[0])
     methods = [m for m in args.methods.split(",") if m]
     textures = [t for t in args.textures.split(",") if t]
     out: dict = {"methods": {}, "textures": textures, "motions": [m[0] for m in MOTIONS]}
