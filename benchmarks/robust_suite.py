@@ -75,6 +75,51 @@ def scale_table_markdown(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def figure(path: Path, texture: str = "gravel", slant_deg: float = 45.0) -> None:
+    """Looming of both methods against the truth on one approach, and the log-polar
+    radial spectrum of the fixated window at three ranges (it shifts by ln of the range ratio)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from looming import LoomingEstimator
+    from looming.experiments.scenes import ApproachScene
+    from looming.robust import window_spectrum
+
+    scene = ApproachScene(texture, slant_deg=slant_deg)
+    frames = list(scene.frames())
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    ax = axes[0]
+    ranges = [f.range_mm for f in frames]
+    ax.plot(ranges, [f.looming_true_per_s for f in frames], "k-", label="truth")
+    for m, style in (("paper", "C3o--"), ("robust", "C0s-")):
+        est = LoomingEstimator(scene.camera, scene.window_px, method=m)
+        vals = [est.update(f.image, f.t_s, slant_rate_rad_s=f.slant_rate_rad_s) for f in frames]
+        ax.plot(ranges, [v.looming_per_s if v.valid else np.nan for v in vals], style, ms=3, label=m)
+    ax.set_xlim(max(ranges) + 10, min(ranges) - 10)
+    ax.set_ylim(0, 0.1)
+    ax.set_xlabel("range (mm)")
+    ax.set_ylabel("looming (1/s)")
+    ax.set_title(f"{texture}, slant {slant_deg:g} deg, causal estimates")
+    ax.legend()
+    ax = axes[1]
+    blobs = load_texture("blobs")
+    cam = scene.camera
+    for r_mm in (1000.0, 700.0, 400.0):
+        img = render_plane(cam, blobs, plane_from_slant_tilt(r_mm), roi=(100, 100, cam.width - 100, cam.height - 100))
+        sp = window_spectrum(img, cam.principal_point, scene.window_px)
+        g = sp.grid
+        ax.plot(g.u - np.log(scene.window_px), np.log(sp.power.mean(axis=0)), label=f"R = {r_mm:.0f} mm")
+    ax.set_xlabel("ln(spatial frequency, cycles/px)")
+    ax.set_ylabel("ln power (mean over directions)")
+    ax.set_title("blobs: the spectrum moves by ln(R1/R2)")
+    ax.legend()
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+
+
 def check_targets(rows, srows) -> list[tuple[str, bool, str]]:
     out = []
     rob = [r for r in rows if r.method == "robust"]
@@ -113,7 +158,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--window-px", type=int, default=200)
     ap.add_argument("--out", type=Path, default=Path("results/robust_suite.json"))
     ap.add_argument("--no-scale", action="store_true", help="skip the relative_scale table")
+    ap.add_argument("--figure", type=Path, default=None, help="only write the figure (estimates against truth, spectra) to this PNG")
     args = ap.parse_args(argv)
+    if args.figure is not None:
+        figure(args.figure)
+        print(f"wrote {args.figure}")
+        return 0
     textures = embedded_texture_names() + brodatz_names() if args.textures == "all" else args.textures.split(",")
     methods = args.methods.split(",")
     t0 = time.time()

@@ -202,11 +202,24 @@ def test_approach_accuracy(texture, slant):
     assert np.median(err) < np.median(rel_errors(run(fr, "paper")))
 
 
-def test_slant_accuracy_blobs_45():
-    fr = frames("blobs", 45.0)
+def _slant_mae(res, slant_deg):
+    return np.mean([abs(math.degrees(e.slant_rad) - slant_deg) for f, e in res if e.valid])
+
+
+def test_slant_from_texture_blobs_45():
+    """Eq. (17) over all directions, stream (texture slant only): target 3 deg on an isotropic texture."""
+    assert _slant_mae(run(frames("blobs", 45.0), perspective_slant_every=0), 45.0) < 3.0
+
+
+def test_slant_from_perspective_on_anisotropic_brick():
+    """The brick wall is far from isotropic (its texture slant is 10-18 deg off); the gradient of the
+    magnification across the window needs only homogeneity: within 3 deg (seen: 1.7 deg), and the
+    tilt within 10 deg (seen: 6 deg on this short, 2 x 2 supersampled run)."""
+    fr = frames("brick", 30.0)
     res = run(fr)
-    mae = np.mean([abs(math.degrees(e.slant_rad) - 45.0) for f, e in res if e.valid])
-    assert mae < 3.0
+    assert _slant_mae(res, 30.0) < 3.0
+    tilts = [math.degrees(e.tilt_rad) for f, e in res[6:] if e.valid]
+    assert np.median(np.abs(np.array(tilts) - 90.0)) < 10.0
 
 
 def test_rotating_surface_with_encoder_rate():

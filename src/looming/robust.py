@@ -193,6 +193,14 @@ class RobustConfig:
         Anisotropic strain (``hypot(p, q)``, log units over the baseline)
         below which the surface is taken as not turning when no external
         slant rate is given.
+    perspective_slant_every : int
+        Every this many frames, measure the slant of a translating surface
+        from the gradient of the magnification across the window
+        (:func:`perspective_tan_slant`; needs only a homogeneous texture, not
+        an isotropic one) and report the median of the recent measurements
+        instead of the slant from the texture's anisotropy.  Each measurement
+        costs 8 half-size spectra and 4 matches (about 1.5 frames' worth);
+        0 turns it off.
     min_motion_slant_change_rad : float
         With an external slant rate, the slant is measured from motion (the
         anisotropic strain against the known slant change, independent of
@@ -214,6 +222,7 @@ class RobustConfig:
     use_image_slant_rate: bool = True
     slant_frames: int = 5
     strain_noise: float = 0.002
+    perspective_slant_every: int = 4
     min_motion_slant_change_rad: float = 0.03
 
     def __post_init__(self) -> None:
@@ -221,7 +230,7 @@ class RobustConfig:
             raise LoomingError(f"min_wavelength_px must be >= 2, got {self.min_wavelength_px!r}")
         if not (0.0 < self.max_wavelength_frac <= 0.5):
             raise LoomingError(f"max_wavelength_frac must be in (0, 0.5], got {self.max_wavelength_frac!r}")
-        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("history", 1), ("iterations", 1), ("slant_frames", 1)):
+        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("history", 1), ("iterations", 1), ("slant_frames", 1), ("perspective_slant_every", 0)):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < lo:
                 raise LoomingError(f"{name} must be an integer >= {lo}, got {v!r}")
@@ -904,6 +913,67 @@ def relative_scale(
 
 
 # ---------------------------------------------------------------------------
+# Slant from perspective: the gradient of the magnification across the window
+# ---------------------------------------------------------------------------
+
+_SUB_DIRS = ((1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0))
+
+
+def sub_window_spectra(gray: np.ndarray, center_xy: tuple[float, float], window_px: int, config: RobustConfig) -> list[LogPolarSpectrum]:
+    """Spectra of the four half-size sub-windows centred ``window_px / 4`` right, left, below and above the fixation point."""
+    n_s, d = window_px // 2, window_px / 4.0
+    return [window_spectrum(gray, (center_xy[0] + d * ex, center_xy[1] + d * ey), n_s, config) for ex, ey in _SUB_DIRS]
+
+
+def perspective_tan_slant(
+    sub_ref: list[LogPolarSpectrum],
+    gray: np.ndarray,
+    center_xy: tuple[float, float],
+    window_px: int,
+    config: RobustConfig,
+    log_scale: float,
+    focal_px: float,
+) -> tuple[float, float]:
+    r"""``(tan(theta) cos(tau), tan(theta) sin(tau))`` from how the magnification since a
+    reference frame varies across the window (homogeneity, not isotropy, of the texture).
+
+    Approaching a plane along the line of sight by ``eps = dZ / Z0``, an image
+    point ``x`` (from the fixation point, along the tilt) has depth
+    ``Z0 / (1 - x tan(theta) / f)``, and the mean log-magnification there is
+
+    .. math:: s_0(x) = \epsilon \, (1 - \tfrac{3}{2} \, x \tan\theta / f)
+
+    (``eps (1 - 2 x t/f)`` along the tilt, ``eps (1 - x t/f)`` across it).  The
+    four half-size sub-windows at ``+-d`` along x and y are each matched
+    against the same sub-window of the reference frame, their centres moved
+    out by the magnification and their windows enlarged by it, so that each
+    pair sees one surface patch; then
+    ``t_x = -f (s(+d) - s(-d)) / (3 d eps)`` with ``eps = log_scale`` of the
+    whole window, and ``t_y`` alike.  NaN when a match fails or the camera has
+    not moved enough (``|log_scale| < 0.02``).
+    """
+    nan = (math.nan, math.nan)
+    if not abs(log_scale) >= 0.02 or len(sub_ref) != 4 or not all(sp.valid for sp in sub_ref):
+        return nan
+    n_s, d = window_px // 2, window_px / 4.0
+    m = math.exp(log_scale)
+    wmax = sub_ref[0].grid.dft / n_s - 1e-6
+    ms = min(max(m, 0.6), wmax)
+    s = []
+    for (ex, ey), ref in zip(_SUB_DIRS, sub_ref):
+        c = (center_xy[0] + m * d * ex, center_xy[1] + m * d * ey)
+        b = window_spectrum(gray, c, n_s, config, ms, check=False)
+        if not b.valid:
+            return nan
+        r = match_spectra(ref, b, log_scale, 0.0, config.iterations)
+        if not r.valid or r.corr < config.min_match_corr:
+            return nan
+        s.append(r.log_scale)
+    k = -focal_px / (3.0 * d * log_scale)
+    return k * (s[0] - s[1]), k * (s[2] - s[3])
+
+
+# ---------------------------------------------------------------------------
 # Streaming method
 # ---------------------------------------------------------------------------
 
@@ -916,6 +986,8 @@ class _Past:
     tilt_rad: float
     slant_rate_rad_s: float | None
     motion_slant_rad: float = math.nan
+    sub_specs: tuple = ()
+    tan_slant_xy: tuple[float, float] = (math.nan, math.nan)
 
 
 def _cos(theta: float) -> float:
@@ -949,12 +1021,23 @@ class RobustMethod:
             raise LoomingError("give either config or options for method 'robust', not both")
         self.camera, self.window_px, self.config = camera, int(window_px), config
         _config_grid(self.window_px, config)
+        # The perspective slant needs half-size windows that can hold the band.
+        self._persp_every = config.perspective_slant_every
+        if self._persp_every:
+            try:
+                _config_grid(self.window_px // 2, config)
+            except LoomingError:
+                self._persp_every = 0
         self.reset()
 
     def reset(self) -> None:
         self._hist: deque[_Past] = deque(maxlen=self.config.history)
         self._looming: float = math.nan
         self._slant_prev: SpectralSlant | None = None
+        self._frames = 0
+        k = self._persp_every
+        # per frame, the perspective measurement or NaN: the last slant_frames measurements
+        self._tan_xy: deque[tuple[float, float]] = deque(maxlen=max(1, self.config.slant_frames * max(k, 1)))
 
     def _fused_slant(self, t_s: float, slant_rad: float, motion_slant_rad: float, rate: float | None) -> float:
         """Mean of the recent slants, each carried to ``t_s`` by the external rate when given.
@@ -987,8 +1070,12 @@ class RobustMethod:
         tilt = sl.tilt_rad
         extras: dict[str, Any] = {"contrast": spec.contrast, "fine_ratio": spec.fine_ratio, "slant_frame_rad": sl.slant_rad}
         density = spec.contrast
+        k_frame = self._frames
+        self._frames += 1
+        every = self._persp_every
+        subs = tuple(sub_window_spectra(gray, fixation_xy, n, cfg)) if every and k_frame % every == 0 else ()
         if not self._hist:
-            self._hist.append(_Past(t_s, spec, sl.slant_rad, tilt, rate))
+            self._hist.append(_Past(t_s, spec, sl.slant_rad, tilt, rate, sub_specs=subs))
             return LoomingEstimate.invalid(t_s, "need a second frame", self.name, slant_rad=slant, tilt_rad=tilt, density=density, extras=extras)
         ref = self._hist[0]
         x = t_s - ref.t_s
@@ -1006,7 +1093,7 @@ class RobustMethod:
             if not m.valid:
                 break
         assert m is not None
-        self._hist.append(_Past(t_s, spec, sl.slant_rad, tilt, rate))
+        self._hist.append(_Past(t_s, spec, sl.slant_rad, tilt, rate, sub_specs=subs))
         if not m.valid or m.corr < cfg.min_match_corr:
             reason = m.reason if not m.valid else f"frames do not match (spectral correlation {m.corr:.2f} < {cfg.min_match_corr})"
             self._looming = math.nan
@@ -1034,7 +1121,17 @@ class RobustMethod:
         else:
             ell = m.log_scale
         slant = self._fused_slant(t_s, sl.slant_rad, motion_slant, rate)
-        self._hist[-1] = _Past(t_s, spec, sl.slant_rad, tilt, rate, motion_slant)
+        txy = (math.nan, math.nan)
+        if every and not math.isfinite(motion_slant):
+            if ref.sub_specs:
+                txy = perspective_tan_slant(list(ref.sub_specs), gray, fixation_xy, n, cfg, m.log_scale, self.camera.focal_px)
+            self._tan_xy.append(txy)
+            pts = np.array([q for q in self._tan_xy if math.isfinite(q[0])])
+            if pts.size:
+                tx, ty = np.median(pts, axis=0)
+                slant, tilt = math.atan(math.hypot(tx, ty)), math.atan2(ty, tx) % math.pi
+                extras["tan_slant_xy"] = (float(tx), float(ty))
+        self._hist[-1] = _Past(t_s, spec, sl.slant_rad, tilt, rate, motion_slant, subs, txy)
         L = looming_from_log_range_ratios(np.array([x]), np.array([ell]))
         self._looming = L
         conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr)
