@@ -71,3 +71,19 @@ def test_demo_writes_summary(capsys, tmp_path):
     assert "| dots | 0 |" in out
     assert (tmp_path / "summary.md").read_text().startswith("# looming demo")
     assert (tmp_path / "figures" / "looming_dots_slant0.png").stat().st_size > 1000
+
+
+def test_main_keeps_exit_codes():
+    import typer
+
+    from looming.cli import app
+
+    @app.command("_exit_probe", hidden=True)
+    def _probe(code: int = 3) -> None:
+        raise typer.Exit(code)
+
+    try:
+        assert main(["_exit_probe", "--code", "3"]) == 3
+        assert main(["_exit_probe", "--code", "0"]) == 0
+    finally:
+        app.registered_commands[:] = [c for c in app.registered_commands if c.name != "_exit_probe"]

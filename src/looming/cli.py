@@ -50,7 +50,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     args = list(sys.argv[1:] if argv is None else argv)
     try:
-        app(args=args, standalone_mode=False)
+        # with standalone_mode=False, typer returns the code of a typer.Exit raised in a command
+        rv = app(args=args, standalone_mode=False)
+        if isinstance(rv, int):
+            return rv
     except typer.Exit as exc:
         return int(exc.exit_code or 0)
     except SystemExit as exc:  # click's own exits
@@ -61,9 +64,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         typer.echo("interrupted", err=True)
         return 130
-    except typer.Abort:
-        typer.echo("aborted", err=True)
-        return 1
+    except typer.Abort:  # Ctrl-C inside a prompt or a command, as click reports it
+        typer.echo("interrupted", err=True)
+        return 130
     except Exception as exc:  # usage errors (bad option, missing argument) and the like
         show = getattr(exc, "show", None)
         if callable(show) and hasattr(exc, "exit_code"):
