@@ -4,6 +4,7 @@ Usage::
 
     MUJOCO_GL=egl .venv/bin/python benchmarks/sim_benchmark.py [--episodes 100] [--seed 0]
         [--modes none,oracle,measured] [--method NAME] [--moving-too] [--out results/sim_benchmark.json]
+        [--figures docs/img]
 
 Episode ``i`` uses seed ``seed + i`` and ``3 + i mod 5`` cylinders (3 to 7, each
 count equally often).  Targets (static cylinders): ``none`` collides in at least
@@ -39,7 +40,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--method", default=None, help="looming method for measured perception (default: robust if available, else paper)")
     ap.add_argument("--moving-too", action="store_true", help="also run every mode with moving cylinders")
     ap.add_argument("--out", default="results/sim_benchmark.json")
+    ap.add_argument("--figures", default=None, help="also write sim_topview.png and sim_camera.png into this folder (e.g. docs/img)")
     a = ap.parse_args(argv)
+    if a.figures:
+        from looming.sim.runs import make_figures
+
+        print(json.dumps(make_figures(a.figures, seed=2, n_obstacles=5, method=a.method)), flush=True)
     rows = []
     for moving in ([False, True] if a.moving_too else [False]):
         for mode in a.modes.split(","):

@@ -216,3 +216,12 @@ def test_core_does_not_import_mujoco_and_sim_does_not_import_the_cli():
         "assert 'looming.cli' not in sys.modules and 'typer' not in sys.modules, 'sim imported the CLI'"
     )
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+@needs_gl
+def test_demo_episode_writes_its_top_view(tmp_path):
+    from looming.sim import run_demo_episode
+
+    d = run_demo_episode(tmp_path)
+    assert (tmp_path / "sim_topview.png").stat().st_size > 1000 and d["plot"].endswith("sim_topview.png")
+    assert d["perception"] == "measured" and d["outcome"] in ("goal", "collision", "timeout")

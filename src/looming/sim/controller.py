@@ -14,8 +14,10 @@ static obstacle's surface range follows from eq. (1):
 with ``beta`` the bearing from the direction of travel, ``D`` the distance of
 the axis and ``r`` the radius.  An error in ``L`` scales ``D`` and ``r``
 together, so the obstacle's angular extent, and hence the heading that
-clears its surface, is exact whatever the looming error; only the clearance
-margin is in error.  :func:`choose_heading` then picks the heading nearest the
+clears its surface, is exact whatever the looming error at the moment of the
+sighting; only the clearance margin is in error, and, as the vehicle moves on,
+where the obstacle is.  ``ControllerConfig.range_factor`` (0.75) plans with
+the obstacle nearer than measured, a margin for a looming that runs low.  :func:`choose_heading` then picks the heading nearest the
 goal whose straight path clears every known obstacle by ``clearance_m``.
 """
 
@@ -58,9 +60,9 @@ def obstacle_from_sighting(
 
     Eq. (1) with the own velocity ``v`` toward bearing ``heading_rad``:
     ``R = v cos(beta) / L``; None when the looming says it is not approached
-    (``L <= 0``) or it lies beyond ``max_range_m``.  ``range_factor < 1`` plans
-    with the obstacle nearer than measured (a margin for a method whose looming
-    runs high... or low: a looming underestimated by ``1 - f`` is compensated by ``f``).
+    (``L <= 0``) or it lies beyond ``max_range_m``.  ``range_factor < 1`` places
+    the obstacle nearer than its looming says: a safety margin for a looming that
+    runs low (the robust method's runs 15-25 % low on the simulator's cylinders).
     """
     if not sighting.valid or not math.isfinite(sighting.looming_per_s):
         return None

@@ -17,9 +17,10 @@ from ..types import LoomingError
 if TYPE_CHECKING:  # pragma: no cover
     from .episode import ClosedLoop, EpisodeResult
 
-__all__ = ["plot_topview", "annotate_frame", "VideoWriter"]
+__all__ = ["plot_topview", "annotate_frame", "VideoWriter", "save_frame_grid"]
 
-_COLORS = {"goal": "tab:green", "collision": "tab:red", "timeout": "tab:orange"}
+_MODE_COLORS = {"none": "0.45", "oracle": "tab:blue", "measured": "tab:orange"}
+_OUTCOME_STYLE = {"goal": "-", "collision": "-", "timeout": ":"}
 
 
 def plot_topview(results: Sequence["EpisodeResult"], path: str | Path, title: str | None = None) -> Path:
@@ -49,8 +50,8 @@ def plot_topview(results: Sequence["EpisodeResult"], path: str | Path, title: st
     ax.text(gx, gy + world.goal_radius_m + 0.1, "goal", ha="center", fontsize=8, color="tab:green")
     for r in results:
         tr = r.trajectory
-        col = _COLORS[r.outcome]
-        ax.plot(tr[:, 1], tr[:, 2], "-", color=col, lw=1.6, zorder=3, label=f"{r.perception}: {r.outcome}")
+        col = _MODE_COLORS.get(r.perception, "k")
+        ax.plot(tr[:, 1], tr[:, 2], _OUTCOME_STYLE[r.outcome], color=col, lw=1.6, zorder=3, label=f"{r.perception} ({r.method}): {r.outcome}" if r.method not in ("none", "oracle") else f"{r.perception}: {r.outcome}")
         if r.sightings:
             ts = np.array([s["t_s"] for s in r.sightings])
             idx = np.clip(np.searchsorted(tr[:, 0], ts), 0, len(tr) - 1)
@@ -131,3 +132,26 @@ class VideoWriter:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+def save_frame_grid(frames_bgr: Sequence[np.ndarray], path: str | Path, columns: int = 2) -> Path:
+    """Tile annotated camera frames (BGR) into one PNG (the paper's fig. 16), reduced to
+    5 bits per channel."""
+    import cv2
+
+    if not frames_bgr:
+        raise LoomingError("no frames to tile")
+    h, w = frames_bgr[0].shape[:2]
+    rows = -(-len(frames_bgr) // columns)
+    grid = np.full((rows * h, columns * w, 3), 255, np.uint8)
+    for i, f in enumerate(frames_bgr):
+        r, c = divmod(i, columns)
+        grid[r * h : (r + 1) * h, c * w : (c + 1) * w] = f
+    target = Path(path)
+    ensure_dir(target.parent if str(target.parent) else ".")
+    with atomic_path(target) as tmp:
+        # 5 bits per channel and full compression keep the figure near 100 kB
+        if not cv2.imwrite(str(tmp) + ".png", (grid // 8) * 8, [cv2.IMWRITE_PNG_COMPRESSION, 9]):
+            raise LoomingError(f"cannot write {target}")
+        Path(str(tmp) + ".png").replace(tmp)
+    return target

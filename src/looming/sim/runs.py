@@ -15,7 +15,7 @@ from ..types import LoomingError
 from .config import PerceptionConfig, SimConfig
 from .episode import EpisodeResult, run_episode, summarize_episodes
 
-__all__ = ["parse_obstacles", "episode_configs", "run_episodes", "run_demo_episode"]
+__all__ = ["parse_obstacles", "episode_configs", "run_episodes", "run_demo_episode", "make_figures"]
 
 
 def parse_obstacles(spec: str | int) -> tuple[int, int]:
@@ -77,3 +77,34 @@ def run_demo_episode(out_dir: str | Path, seed: int = 3, n_obstacles: int = 5, m
     d = r.to_dict()
     d["plot"] = str(plot)
     return d
+
+
+def make_figures(out_dir: str | Path, seed: int = 7, n_obstacles: int = 5, method: str | None = None) -> dict[str, str]:
+    """The top view of one course flown in each perception mode (``sim_topview.png``,
+    the paper's fig. 17) and four annotated camera frames of the measured run
+    (``sim_camera.png``, fig. 16)."""
+    from .episode import ClosedLoop
+    from .plots import annotate_frame, plot_topview, save_frame_grid
+
+    out = ensure_dir(out_dir)
+    results, frames = [], []
+    for mode in ("none", "oracle", "measured"):
+        cfg = SimConfig(perception=PerceptionConfig(mode=mode, method=method))
+        cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, n_obstacles=n_obstacles))
+        keep: list = []
+        hook = (lambda loop, rgb: keep.append((loop.t_s, annotate_frame(rgb, loop), loop.perception.last.mode))) if mode == "measured" else None
+        if hook is None:
+            results.append(run_episode(cfg, seed=seed))
+            continue
+        loop = ClosedLoop(cfg, seed=seed, frame_hook=hook)
+        n_max = int(cfg.time_limit_s / cfg.dt_s)
+        while loop.steps < n_max and not loop.done:
+            loop.step()
+        results.append(loop.result(1.0))
+        loop.close()
+        fix = [k for k in keep if k[2] == "fixate"]
+        picks = [fix[int(i * (len(fix) - 1) / 3)] for i in range(4)] if len(fix) >= 4 else keep[:: max(1, len(keep) // 4)][:4]
+        frames = [p[1] for p in picks]
+    top = plot_topview(results, out / "sim_topview.png", title=f"seed {seed}, {n_obstacles} cylinders: the three perception modes on one course")
+    cam = save_frame_grid(frames, out / "sim_camera.png")
+    return {"topview": str(top), "camera": str(cam)}
