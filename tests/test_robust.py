@@ -318,3 +318,11 @@ def test_blurred_noisy_camera_with_known_blur():
     scene = ApproachScene("gravel", end_mm=700.0, supersample=2, effects=CameraEffects(blur_sigma_px=1.5, noise_sigma=4 / 255))
     res = run((scene, list(scene.frames())), blur_sigma_px=1.5)
     assert np.median(rel_errors(res)) < 0.05
+
+
+def test_density_scales_as_range():
+    """The reported density is the relative linear texture density (D_min of NOTES.md): R / R_first."""
+    scene, fr = frames("blobs", 0.0)
+    res = run((scene, fr))
+    for f, e in res[1:]:
+        assert e.density == pytest.approx(f.range_mm / fr[0].range_mm, rel=0.02)

@@ -21,9 +21,11 @@ the texture at that scale and orientation, the same quantity as a
 summed over a ``du``-wide octave band, but computed for all scales by one FFT.
 
 Only the band of wavelengths ``[min_wavelength_px, max_wavelength_frac * N]``
-is used: finer scales are fixed in the image by the camera's blur and the
-pixel grid (they do not move when the surface does), coarser ones by the
-window itself.
+(4 px to N/10) is used: finer scales are fixed in the image by the camera's
+blur and the pixel grid (they do not move when the surface does; a known
+extra blur moves the fine limit out and is divided out, ``blur_sigma_px``),
+coarser ones span only a few DFT cells, where the fixed window's own spectral
+spread pins the shift toward zero.
 
 Why the spectrum shifts by the log of the range ratio
 -----------------------------------------------------
@@ -38,11 +40,16 @@ amount, so subtexture that appears is simply more of the spectrum entering the
 band at its fine end.  ``c`` absorbs a change in brightness gain; an offset only
 changes the (removed) mean; a shift of the window moves the phase, not ``P``;
 a roll of the camera about its optical axis shifts ``Q`` along ``phi``.
-Because the window is fixed in the image, it sees a slightly smaller surface
-patch in ``b``, with the Hann weighting the two spectra stay strongly
-correlated, so their fine structure (not only the smooth mean profile, which
-is nearly featureless on fractal textures such as sand or gravel) fixes the
-shift.
+
+A window fixed in the image sees a smaller surface patch in ``b``, and that
+difference alone pulled the fitted shift 4-6 % short per 20 mm step.  So the
+window of the later frame is *enlarged* by the predicted magnification
+(Hann side ``m N``, centred on the fixation point to the sub-pixel, DFT
+zero-padded to 1.28 N): both windows then weight the same surface patch and
+the relation above holds exactly; the prediction may be 30 % off without
+changing the result.  The two spectra stay strongly correlated, so their fine
+structure (not only the smooth mean profile, which is nearly featureless on
+fractal textures such as sand or gravel) fixes the shift.
 
 A general local affine change ``x_b = (I + E) x_a`` with ``E = s0 I + [[p, q],
 [q, -p]]`` plus a small rotation ``rho`` moves the log-polar spectrum, to first
@@ -57,51 +64,60 @@ directional log-magnification ``s(phi) = s0 + p cos 2phi + q sin 2phi`` is the
 ellipse of directional densities of ``NOTES.md`` (in its log, linearised
 form) for the *change* between two frames.
 
-Slant and tilt from one frame
------------------------------
-Under the local affine model an isotropic surface texture seen at slant
-``theta`` and tilt ``tau`` is compressed by ``cos(theta)`` along the tilt:
-``P_img(omega) = P_s(|A^T omega|)`` with ``A = (f/R) diag(cos theta, 1)`` in
-tilt-aligned axes.  The orientation tensor of the spectrum
+Slant and tilt
+--------------
+*From the texture* (:func:`spectral_slant`, one frame): under the local
+affine model an isotropic surface texture seen at slant ``theta`` is
+compressed by ``cos(theta)`` along the tilt, so the radial log-spectrum along
+each direction is one profile shifted by ``ln|B e_phi|``; the shifts over 32
+directions are fitted by the ellipse ``|B e_phi|^2 = a + b cos 2phi + c sin
+2phi`` (eqs. 15-17 over all directions, ``NOTES.md``).  This assumes an
+isotropic texture; several Brodatz plates are not (D4 reads 53 deg when
+fronto-parallel).
 
-.. math:: T = \\int P(\\omega) \\, \\hat\\omega \\hat\\omega^T \\, d^2\\omega
+*From perspective* (:func:`perspective_tan_slant`, every
+``perspective_slant_every`` frames, the default): the magnification since the
+reference frame is larger on the near side of a slanted plane,
+``s0(x) = eps (1 - 1.5 x tan(theta) / f)``; four half-size sub-windows give
+its gradient, hence ``tan(theta)`` and the tilt.  Needs only a homogeneous
+texture.
 
-then has eigenvalues in the ratio ``lambda_min / lambda_max = cos(theta)``
-exactly, *whatever the radial profile of P* (substitute ``nu = A^T omega``;
-the angular integral of ``a^2 cos^2 / (a^2 cos^2 + b^2 sin^2)`` is
-``a / (a + b)``), with the eigenvector of ``lambda_max`` along the tilt.  This
-is the structure tensor summed over all ``sigma^2``-normalised scales (that
-sum weights every frequency equally), i.e. the regional form of eq. (17),
-``cos(theta) = D_min / D_max``.
+*From motion* (a turning surface with the encoder's rate): the anisotropic
+strain ``r = hypot(p, q)`` over a baseline in which the slant turns by
+``delta`` is ``|ln(cos theta_now / cos theta_ref)| / 2 ~ tan(theta) |delta| / 2``,
+so ``theta = atan(2 r / |delta|) + delta / 2``, with the tilt along the
+strain's principal axis.
 
 Looming
 -------
-With ``A`` as above, the linear magnification is ``f/R`` across the tilt and
-``f cos(theta)/R`` along it, so the mean log-magnification (half the log of
-the area magnification) between two frames is
-
-.. math:: s_0 = \\ln\\frac{R_a}{R_b} + \\frac12 \\ln\\frac{\\cos\\theta_b}{\\cos\\theta_a}
-
-and the log range ratio is ``ell = s0 - 1/2 ln(cos theta_b / cos theta_a)``.
-Differentiated, this is the corrected eq. (13),
-``L = -1/2 dln(gamma)/dt + 1/2 tan(theta) dtheta/dt``.  ``dtheta/dt`` comes from
-the caller (gyro/encoder) when given, else from the image: the across-tilt
-strain ``s0 - (p cos 2 tau + q sin 2 tau)`` is the slant-independent range term
-(``D_min`` of ``NOTES.md``), for which ``L = -d ln(D_min)/dt``.
+With ``A = (f/R) diag(cos theta, 1)`` in tilt-aligned axes, the linear
+magnification is ``f/R`` across the tilt and ``f cos(theta)/R`` along it, so
+the across-tilt strain is the log range ratio ``ell = ln(R_ref / R_now)``
+(the slant-independent ``D_min`` term of ``NOTES.md``), and the mean ``s0``
+(half the log area magnification) is ``ell + 1/2 ln(cos theta_now / cos
+theta_ref)``: differentiated, the corrected eq. (13),
+``L = -1/2 dln(gamma)/dt + 1/2 tan(theta) dtheta/dt``.  With an external slant
+rate (gyro/encoder) the sign of the slant change is known and
+``ell = s0 + sign(rate) r`` (no slant value needed, so anisotropic textures do
+not hurt); with a zero rate ``ell = s0``.  Without one, the image decides:
+``ell = s0 -+ r`` by which principal axis lies nearer the texture's tilt when
+``r`` exceeds ``strain_noise``, else ``s0``.
 
 Temporal fusion (causal)
 ------------------------
-Each new frame is matched against the last ``history`` frames, giving
-``ell_j = ln(R_{k-j}/R_k)`` over baselines ``x_j = t_k - t_{k-j}``.  For a
-constant closing speed ``R_{k-j} = R_k + v x_j`` exactly, so
+Each new frame is matched against the frame ``history`` frames back (4 by
+default; fewer at the start), giving ``ell = ln(R_ref/R_k)`` over the baseline
+``x = t_k - t_ref``.  For a constant closing speed ``R_ref = R_k + v x``
+exactly, so
 
-.. math:: e^{\\ell_j} - 1 = L_k \\, x_j
+.. math:: e^{\\ell} - 1 = L_k \\, x
 
-and a least-squares line through the origin gives the *instantaneous*
-looming at the newest frame with no lag for constant speed (a linear fit of
-``ln R`` would lag half its span, about 2.5 % per frame at 400 mm in 20 mm
-steps).  If the speed changes, the estimate follows with an effective delay
-of ``sum(x_j^3) / (2 sum(x_j^2))`` frames: 1.67 frames for ``history=4``.
+gives the *instantaneous* looming at the newest frame with no lag for
+constant speed (a fit of ``ln R`` against time would lag half its span,
+about 2.5 % per frame at 400 mm in 20 mm steps).  If the speed changes, the
+estimate is the mean closing speed over the baseline divided by the newest
+range: a delay of ``history / 2`` = 2 frames in the speed.
+(:func:`looming_from_log_range_ratios` takes several baselines at once.)
 
 References
 ----------
@@ -111,7 +127,8 @@ References
    (log-polar magnitude spectra).
 .. [3] T. Lindeberg, J. Garding, "Shape-adapted smoothing in estimation of 3-D
    shape cues from affine deformations of local 2-D brightness structure",
-   Image and Vision Computing 15, 1997 (second-moment slant and tilt).
+   Image and Vision Computing 15, 1997 (slant and tilt from affine texture
+   distortion, and its isotropy assumption).
 """
 
 from __future__ import annotations
@@ -165,8 +182,9 @@ class RobustConfig:
         DFT side as a multiple of the window side (> 1 leaves room for a
         window enlarged by the expected magnification).
     history : int
-        Number of past frames each new frame is matched against (temporal
-        fusion, see the module docstring; delay 1.67 frames for 4).
+        Baseline in frames: each new frame is matched against the frame this
+        many frames back (temporal fusion, module docstring; no lag at
+        constant speed, 2 frames' delay in a changing speed for 4).
     iterations : int
         Gauss-Newton iterations per match.
     min_contrast : float
@@ -188,7 +206,9 @@ class RobustConfig:
         (across-tilt strain); False takes ``dtheta/dt = 0``.
     slant_frames : int
         Number of recent slant estimates averaged (each carried forward by the
-        encoder's rate when given) for the reported slant.
+        encoder's rate when given) for the reported slant; with the
+        perspective slant, the number of its recent measurements whose median
+        is reported.
     strain_noise : float
         Anisotropic strain (``hypot(p, q)``, log units over the baseline)
         below which the surface is taken as not turning when no external
@@ -988,6 +1008,7 @@ class _Past:
     motion_slant_rad: float = math.nan
     sub_specs: tuple = ()
     tan_slant_xy: tuple[float, float] = (math.nan, math.nan)
+    log_range: float = 0.0  # ln(R_first / R) since the first frame of this run
 
 
 def _cos(theta: float) -> float:
@@ -1001,7 +1022,13 @@ class RobustMethod:
     :func:`spectral_slant`, :func:`match_spectra` and
     :func:`looming_from_log_range_ratios`.  Each frame costs two spectra (its
     own, stored for later frames, and one with the window enlarged by the
-    predicted magnification since the oldest stored frame) and one match.
+    predicted magnification since the oldest stored frame), one match and
+    one warm-started slant step; every ``perspective_slant_every`` frames,
+    eight half-size spectra and four matches more for the slant.
+
+    An invalid frame (untextured, noise, NaN, window outside the image, no
+    match) clears the history: the next valid frame starts again and the one
+    after it gives an estimate.
 
     Parameters
     ----------
@@ -1068,8 +1095,10 @@ class RobustMethod:
         rate = None if slant_rate_rad_s is None else float(slant_rate_rad_s)
         slant = self._fused_slant(t_s, sl.slant_rad, math.nan, rate)
         tilt = sl.tilt_rad
-        extras: dict[str, Any] = {"contrast": spec.contrast, "fine_ratio": spec.fine_ratio, "slant_frame_rad": sl.slant_rad}
-        density = spec.contrast
+        extras: dict[str, Any] = {"contrast": spec.contrast, "fine_ratio": spec.fine_ratio, "slant_texture_rad": sl.slant_rad}
+        # Relative linear texture density (crossings per pixel across the tilt, the D_min
+        # of NOTES.md): 1 at the first frame of a run, then R / R_first.  Scales as R.
+        density = 1.0
         k_frame = self._frames
         self._frames += 1
         every = self._persp_every
@@ -1099,7 +1128,7 @@ class RobustMethod:
             self._looming = math.nan
             while len(self._hist) > 1:
                 self._hist.popleft()
-            return LoomingEstimate.invalid(t_s, reason, self.name, slant_rad=slant, tilt_rad=tilt, density=density, extras=extras)
+            return LoomingEstimate.invalid(t_s, reason, self.name, slant_rad=slant, tilt_rad=tilt, density=math.nan, extras=extras)
         # Log range ratio ln(R_ref / R_now): the across-tilt strain (the D_min term, no
         # foreshortening change), i.e. the corrected eq. (13) in integrated form.
         r = math.hypot(m.strain_p, m.strain_q)
@@ -1131,7 +1160,9 @@ class RobustMethod:
                 tx, ty = np.median(pts, axis=0)
                 slant, tilt = math.atan(math.hypot(tx, ty)), math.atan2(ty, tx) % math.pi
                 extras["tan_slant_xy"] = (float(tx), float(ty))
-        self._hist[-1] = _Past(t_s, spec, sl.slant_rad, tilt, rate, motion_slant, subs, txy)
+        log_range = ref.log_range + ell
+        density = math.exp(-log_range)
+        self._hist[-1] = _Past(t_s, spec, sl.slant_rad, tilt, rate, motion_slant, subs, txy, log_range)
         L = looming_from_log_range_ratios(np.array([x]), np.array([ell]))
         self._looming = L
         conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr)
