@@ -195,8 +195,8 @@ def parse_method_spec(spec: str) -> tuple[str, dict[str, Any]]:
 
 
 def quick_config(**overrides: Any) -> BenchConfig:
-    """A smaller run (two textures, two slants, 1000 to 600 mm) for a check in minutes."""
-    base = dict(textures=("gravel", "blobs"), slants_deg=(0.0, 45.0), end_mm=600.0)
+    """A smaller run (two textures, two slants, 1000 to 700 mm): about 1.5 min on 2 busy cores."""
+    base = dict(textures=("gravel", "blobs"), slants_deg=(0.0, 45.0), end_mm=700.0)
     base.update(overrides)
     return BenchConfig(**base)
 
