@@ -83,6 +83,7 @@ def test_bench_command_smoke(tmp_path, capsys):
         (["bench", "--end-mm", "2000"], "--end-mm"),
         (["bench", "--methods", "horn:bogus=1"], "bogus"),
         (["bench", "--methods", "horn:model"], "key=value"),
+        (["bench", "--textures", "blobs,nosuchtexture"], "nosuchtexture"),
     ],
 )
 def test_bench_errors_are_one_line(argv, needle, capsys):

@@ -57,7 +57,7 @@ from .geometry import Camera, CameraPose, plane_from_slant_tilt, rotation_about_
 from .io import atomic_path, atomic_write_text, ensure_dir
 from .methods import available_methods
 from .render import CameraEffects, apply_effects, render_plane, to_uint8
-from .textures import Texture, brodatz_dir, make_blobs
+from .textures import Texture, brodatz_dir, load_texture, make_blobs
 from .types import LoomingError
 
 __all__ = [
@@ -325,6 +325,10 @@ def _dynamic_textures(cfg: BenchConfig, n_frames: int, rng: np.random.Generator)
     return texs
 
 
+def _is_brodatz(name: str) -> bool:
+    return name.startswith("D") and name[1:].isdigit()
+
+
 def bench_sequences(cfg: BenchConfig, skipped: list[str] | None = None) -> Iterator[BenchSequence]:
     """Render the sequences of ``cfg``, each once, grouped by texture and slant.
 
@@ -334,7 +338,7 @@ def bench_sequences(cfg: BenchConfig, skipped: list[str] | None = None) -> Itera
     conds = set(cfg.conditions)
     from_clean = conds & {"standard", "large_steps", "noise_blur", "low_contrast"}
     for tex_name in cfg.textures:
-        if tex_name.startswith("D") and tex_name[1:].isdigit() and brodatz_dir() is None:
+        if _is_brodatz(tex_name) and brodatz_dir() is None:
             if skipped is not None:
                 skipped.append(f"{tex_name}: the shared Brodatz plates are absent")
             continue
@@ -464,6 +468,9 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
     t_start = time.perf_counter()
     load_start = _loadavg()
     methods = cfg.method_names()
+    for name in cfg.textures:  # an unknown texture fails now, not after the others have run
+        if not _is_brodatz(name) or brodatz_dir() is not None:
+            load_texture(name)
     skipped: list[str] = []
     by_key: dict[tuple[str, str], list[dict[str, Any]]] = {}
     seq_rows: list[dict[str, Any]] = []
