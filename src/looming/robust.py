@@ -285,9 +285,9 @@ class _Grid:
     phi: np.ndarray  # (n_orient,) rad
     du: float
     band: slice  # rows of u inside the band
-    pool: Any  # scipy.sparse (n_orient * n_u_ext, dft * dft // 2): DFT power -> log-polar samples
-    band_mask: np.ndarray  # (dft * dft // 2,) 1 on the band's cells
-    low_mask: np.ndarray  # 1 on the cells up to the band's finest frequency
+    pool: Any  # scipy.sparse (n_orient * n_u_ext, dft * dft): squared packed DFT -> log-polar samples
+    band_mask: np.ndarray  # (dft * dft,) weights on the squared packed DFT: power in the band's cells
+    fine_mask: np.ndarray  # power in the cells finer than the band
     n_band_cells: float
     n_fine_cells: float
     area_w: np.ndarray  # (n_orient, n_u_ext): d^2 omega per sample (k^2 du dphi)
@@ -329,7 +329,8 @@ def _grid(n: int, min_wavelength_px: float, max_wavelength_frac: float, n_log_ra
     ky, kx = np.meshgrid(f, np.arange(dft // 2), indexing="ij")
     kr = np.hypot(kx, ky) * (n / dft)
     cell_w = n / dft  # one DFT cell in cycles per n px
-    sel = np.flatnonzero((kr.ravel() > math.exp(u[0]) * 0.7) & (kr.ravel() < math.exp(u[-1]) * 1.3))
+    # cells that can reach a sample: within one triangle half-width (du, or one cell) of the grid's ends
+    sel = np.flatnonzero((kr.ravel() > math.exp(u[0] - du) - cell_w) & (kr.ravel() < math.exp(u[-1] + du) + cell_w))
     kc = kr.ravel()[sel]
     pc = np.arctan2(ky.ravel()[sel], kx.ravel()[sel]) % np.pi
     lc = np.log(kc)
@@ -351,21 +352,25 @@ def _grid(n: int, min_wavelength_px: float, max_wavelength_frac: float, n_log_ra
             rows.append(np.full(w.size, j * u.size + i))
             cols.append(sel[near][ok])
             vals.append(w / w.sum())
-    pool = sparse.csr_matrix(
-        (np.concatenate(vals).astype(np.float32), (np.concatenate(rows), np.concatenate(cols))),
-        shape=(n_orient * u.size, dft * (dft // 2)),
+    pool_half = sparse.csr_matrix(
+        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_orient * u.size, dft * (dft // 2))
     )
+    # Read the power straight from the squared packed DFT (see _packed_from_half): no unpacking.
+    unpack = _packed_from_half(dft)
+    pool = (pool_half @ unpack).astype(np.float32).tocsr()
     area_w = np.broadcast_to(np.exp(2 * u) * du * dphi, (n_orient, u.size)).copy()
     basis = np.stack([np.ones(n_orient), np.cos(2 * phi), np.sin(2 * phi)], axis=1)
     krf = kr.ravel()
-    band_mask = ((krf >= k_lo) & (krf <= k_hi)).astype(np.float32)
-    low_mask = (krf <= k_hi).astype(np.float32)
-    band_mask.flags.writeable = False
-    low_mask.flags.writeable = False
+    band_half = ((krf >= k_lo) & (krf <= k_hi)).astype(np.float64)
+    low_half = (krf <= k_hi).astype(np.float64)
+    band_mask = np.asarray(unpack.T @ band_half, dtype=np.float32)
+    fine_mask = np.asarray(unpack.T @ (1.0 - low_half), dtype=np.float32)
+    for a_ in (band_mask, fine_mask):
+        a_.flags.writeable = False
     return _Grid(
         n=n, dft=dft, u=u, phi=phi, du=du, band=slice(m_lo, m_lo + n_log_radius), pool=pool,
-        band_mask=band_mask, low_mask=low_mask, n_band_cells=float(band_mask.sum()),
-        n_fine_cells=float(band_mask.size - low_mask.sum()), ellipse_basis=basis, ellipse_pinv=np.linalg.pinv(basis),
+        band_mask=band_mask, fine_mask=fine_mask, n_band_cells=float(band_half.sum()),
+        n_fine_cells=float(band_half.size - low_half.sum()), ellipse_basis=basis, ellipse_pinv=np.linalg.pinv(basis),
         area_w=area_w, cos2=np.cos(2 * phi)[:, None], sin2=np.sin(2 * phi)[:, None],
     )
 
@@ -381,6 +386,36 @@ def _config_grid(window_px: int, config: RobustConfig) -> _Grid:
         int(window_px), _min_wavelength_px(config), float(config.max_wavelength_frac), int(config.n_log_radius),
         int(config.n_orient), float(config.dft_pad),
     )
+
+
+def _packed_from_half(d: int) -> Any:
+    """Sparse 0/1 matrix ``U`` with ``P_half = U @ (A * A).ravel()``, ``A = cv2.dft(z)`` (packed, CCS).
+
+    ``P_half`` is ``|DFT(z)|^2`` on the half plane ``kx = 0 .. d/2 - 1`` (layout of
+    :func:`_half_power`): for ``0 < kx < d/2`` the packed columns ``2 kx - 1, 2 kx``
+    hold ``Re, Im`` of column ``kx``; column 0 packs its own real-input transform
+    along the rows (``Re F(0,0)``, then ``Re, Im`` pairs, then ``Re F(d/2, 0)``).
+    """
+    from scipy import sparse
+
+    h = d // 2
+    rows, cols = [], []
+    ky = np.arange(d)
+    for kx in range(1, h):
+        for c in (2 * kx - 1, 2 * kx):
+            rows.append(ky * h + kx)
+            cols.append(ky * d + c)
+    rows.append(np.array([0]))
+    cols.append(np.array([0]))
+    rows.append(np.array([h * h]))
+    cols.append(np.array([(d - 1) * d]))
+    for k in range(1, h):
+        for kyy in (k, d - k):
+            for r in (2 * k - 1, 2 * k):
+                rows.append(np.array([kyy * h]))
+                cols.append(np.array([r * d]))
+    rows_a, cols_a = np.concatenate(rows), np.concatenate(cols)
+    return sparse.csr_matrix((np.ones(rows_a.size), (rows_a, cols_a)), shape=(d * h, d * d))
 
 
 def _half_power(z: np.ndarray) -> np.ndarray:
@@ -520,13 +555,14 @@ def window_spectrum(
     if not mean > 1e-6:
         return LogPolarSpectrum(empty, empty, grid, ws, 0.0, math.nan, False, "window is black (mean brightness 0)")
     cv2.scaleAdd(hann, -mean, zc, dst=zc)  # (crop - weighted mean) * hann
-    pw = _half_power(z).ravel()
+    a = cv2.dft(z)
+    pw = cv2.multiply(a, a).ravel()  # squared packed DFT; the pooling reads Re^2 + Im^2 from it
     samp = (grid.pool @ pw).reshape(grid.phi.size, grid.u.size)
     fine_ratio = 0.0
     if check:
         e_band = float(pw @ grid.band_mask)
         # mean power per DFT cell finer than the band over that in the band (white noise: 1)
-        e_fine = float(pw.sum()) - float(pw @ grid.low_mask)
+        e_fine = float(pw @ grid.fine_mask)
         fine_ratio = (e_fine / grid.n_fine_cells) / (e_band / grid.n_band_cells) if e_band > 0 else math.inf
     # Normalise: power per unit window area (so that enlarging the window does not change the level) / mean^2.
     samp = samp.astype(np.float64) / (mean * mean * w2sum)
@@ -1065,6 +1101,7 @@ class RobustMethod:
         k = self._persp_every
         # per frame, the perspective measurement or NaN: the last slant_frames measurements
         self._tan_xy: deque[tuple[float, float]] = deque(maxlen=max(1, self.config.slant_frames * max(k, 1)))
+        self._persp_cache: tuple[float, float] | None = None
 
     def _fused_slant(self, t_s: float, slant_rad: float, motion_slant_rad: float, rate: float | None) -> float:
         """Mean of the recent slants, each carried to ``t_s`` by the external rate when given.
@@ -1083,19 +1120,38 @@ class RobustMethod:
         vals = [v for v in vals if math.isfinite(v)]
         return float(np.clip(np.mean(vals), 0.0, 1.5)) if vals else math.nan
 
+    def _perspective_slant(self) -> tuple[float, float]:
+        """Slant and tilt from the median of the recent perspective measurements (NaN if none)."""
+        if self._persp_cache is None:
+            pts = [q for q in self._tan_xy if math.isfinite(q[0])]
+            if not pts:
+                self._persp_cache = (math.nan, math.nan)
+            else:
+                tx, ty = np.median(np.array(pts), axis=0)
+                self._persp_cache = (math.atan(math.hypot(tx, ty)), math.atan2(ty, tx) % math.pi)
+        return self._persp_cache
+
     def update(self, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], slant_rate_rad_s: float | None) -> LoomingEstimate:
         cfg, n = self.config, self.window_px
         spec = window_spectrum(gray, fixation_xy, n, cfg)
         if not spec.valid:
             self.reset()
             return LoomingEstimate.invalid(t_s, spec.reason, self.name, extras={"contrast": spec.contrast})
-        prev = self._slant_prev
-        sl = spectral_slant(spec, iterations=1 if prev is not None else 3, init=prev)
-        self._slant_prev = sl if sl.valid else None
         rate = None if slant_rate_rad_s is None else float(slant_rate_rad_s)
-        slant = self._fused_slant(t_s, sl.slant_rad, math.nan, rate)
-        tilt = sl.tilt_rad
-        extras: dict[str, Any] = {"contrast": spec.contrast, "fine_ratio": spec.fine_ratio, "slant_texture_rad": sl.slant_rad}
+        # Static slant: from perspective once measured, else from the texture (warm-started).
+        p_slant, p_tilt = self._perspective_slant()
+        tex_slant = math.nan
+        if math.isfinite(p_slant):
+            slant_static, tilt = p_slant, p_tilt
+            self._slant_prev = None
+        else:
+            prev = self._slant_prev
+            sl = spectral_slant(spec, iterations=1 if prev is not None else 3, init=prev)
+            self._slant_prev = sl if sl.valid else None
+            slant_static, tilt = sl.slant_rad, sl.tilt_rad
+            tex_slant = sl.slant_rad
+        slant = self._fused_slant(t_s, slant_static, math.nan, rate)
+        extras: dict[str, Any] = {"contrast": spec.contrast, "fine_ratio": spec.fine_ratio, "slant_texture_rad": tex_slant}
         # Relative linear texture density (crossings per pixel across the tilt, the D_min
         # of NOTES.md): 1 at the first frame of a run, then R / R_first.  Scales as R.
         density = 1.0
@@ -1104,7 +1160,7 @@ class RobustMethod:
         every = self._persp_every
         subs = tuple(sub_window_spectra(gray, fixation_xy, n, cfg)) if every and k_frame % every == 0 else ()
         if not self._hist:
-            self._hist.append(_Past(t_s, spec, sl.slant_rad, tilt, rate, sub_specs=subs))
+            self._hist.append(_Past(t_s, spec, slant_static, tilt, rate, sub_specs=subs))
             return LoomingEstimate.invalid(t_s, "need a second frame", self.name, slant_rad=slant, tilt_rad=tilt, density=density, extras=extras)
         ref = self._hist[0]
         x = t_s - ref.t_s
@@ -1122,7 +1178,7 @@ class RobustMethod:
             if not m.valid:
                 break
         assert m is not None
-        self._hist.append(_Past(t_s, spec, sl.slant_rad, tilt, rate, sub_specs=subs))
+        self._hist.append(_Past(t_s, spec, slant_static, tilt, rate, sub_specs=subs))
         if not m.valid or m.corr < cfg.min_match_corr:
             reason = m.reason if not m.valid else f"frames do not match (spectral correlation {m.corr:.2f} < {cfg.min_match_corr})"
             self._looming = math.nan
@@ -1149,21 +1205,23 @@ class RobustMethod:
             ell = m.log_scale - r if d_tilt < math.pi / 4 else m.log_scale + r
         else:
             ell = m.log_scale
-        slant = self._fused_slant(t_s, sl.slant_rad, motion_slant, rate)
         txy = (math.nan, math.nan)
         if every and not math.isfinite(motion_slant):
             if ref.sub_specs:
                 txy = perspective_tan_slant(list(ref.sub_specs), gray, fixation_xy, n, cfg, m.log_scale, self.camera.focal_px)
+            n_finite = sum(1 for q in self._tan_xy if math.isfinite(q[0]))
             self._tan_xy.append(txy)
-            pts = np.array([q for q in self._tan_xy if math.isfinite(q[0])])
-            if pts.size:
-                tx, ty = np.median(pts, axis=0)
-                slant, tilt = math.atan(math.hypot(tx, ty)), math.atan2(ty, tx) % math.pi
-                extras["tan_slant_xy"] = (float(tx), float(ty))
+            if math.isfinite(txy[0]) or n_finite != sum(1 for q in self._tan_xy if math.isfinite(q[0])):
+                self._persp_cache = None  # the set of measurements changed
+            p_slant, p_tilt = self._perspective_slant()
+            if math.isfinite(p_slant):
+                slant_static, tilt = p_slant, p_tilt
+                extras["tan_slant_xy"] = (math.tan(p_slant) * math.cos(p_tilt), math.tan(p_slant) * math.sin(p_tilt))
+        slant = slant_static if math.isfinite(p_slant) and not math.isfinite(motion_slant) else self._fused_slant(t_s, slant_static, motion_slant, rate)
         log_range = ref.log_range + ell
         density = math.exp(-log_range)
-        self._hist[-1] = _Past(t_s, spec, sl.slant_rad, tilt, rate, motion_slant, subs, txy, log_range)
-        L = looming_from_log_range_ratios(np.array([x]), np.array([ell]))
+        self._hist[-1] = _Past(t_s, spec, slant_static, tilt, rate, motion_slant, subs, txy, log_range)
+        L = math.expm1(ell) / x  # looming_from_log_range_ratios for one baseline
         self._looming = L
         conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr)
         conf = float(np.clip(conf_match, 0.0, 1.0) * min(1.0, spec.contrast / (5.0 * cfg.min_contrast)))
