@@ -56,6 +56,8 @@ def main(argv: list[str] | None = None) -> int:
             summary["collision_rate"] = summary["collisions"] / summary["episodes"]
             summary.update(mode=mode, moving=moving, method=results[0].method, wall_s=time.perf_counter() - t0)
             summary["timeouts"] = summary["episodes"] - summary["successes"] - summary["collisions"]
+            summary["method_failures"] = sum(r.n_method_failures for r in results)
+            summary["mean_fixations"] = sum(r.n_fixations for r in results) / len(results)
             if not moving and mode in TARGETS:
                 key, target = TARGETS[mode]
                 summary["target"] = f"{key} >= {target}"

@@ -44,6 +44,8 @@ class EpisodeResult:
         Simulated time until the goal, a collision or the time limit.
     n_fixations : int
         Fixations made (measured) or distinct cylinders sensed (oracle).
+    n_method_failures : int
+        Frames on which the looming method raised (counted as unmeasured).
     steps_per_s : float
         Simulation steps per wall-clock second (perception included).
     """
@@ -62,6 +64,7 @@ class EpisodeResult:
     steps: int
     n_fixations: int
     n_sightings: int
+    n_method_failures: int
     wall_s: float
     steps_per_s: float
     trajectory: np.ndarray = field(repr=False, compare=False, default_factory=lambda: np.zeros((0, 4)))
@@ -254,6 +257,7 @@ class ClosedLoop:
             steps=self.steps,
             n_fixations=self.n_fixations,
             n_sightings=len(self.sightings),
+            n_method_failures=int(getattr(self.perception, "n_method_failures", 0)),
             wall_s=wall_s,
             steps_per_s=self.steps / wall_s if wall_s > 0 else math.nan,
             trajectory=np.array(self._traj),
