@@ -23,7 +23,7 @@ from looming.render import render_plane
 from looming.robust import (
     RobustConfig,
     RobustMethod,
-    _half_power,
+    _packed_from_half,
     looming_from_log_range_ratios,
     match_spectra,
     spectral_slant,
@@ -75,11 +75,13 @@ def rotate_about(img, angle_deg, center=C):
 # --- pure functions -----------------------------------------------------------------
 
 
-def test_half_power_matches_numpy_fft():
-    """Two implementations agree: the packed OpenCV DFT unpacked by hand and numpy's FFT."""
-    z = np.random.default_rng(0).random((64, 64)).astype(np.float32)
+@pytest.mark.parametrize("d", [16, 64, 256])
+def test_packed_dft_power_matches_numpy_fft(d):
+    """Two implementations agree: the power read from OpenCV's packed DFT squared and numpy's FFT."""
+    z = np.random.default_rng(0).random((d, d)).astype(np.float32)
+    a = cv2.dft(z).astype(np.float64)
     ref = np.abs(np.fft.fft2(z.astype(np.float64))) ** 2
-    np.testing.assert_allclose(_half_power(z), ref[:, :32], rtol=1e-4, atol=1e-3)
+    np.testing.assert_allclose((_packed_from_half(d) @ (a * a).ravel()).reshape(d, d // 2), ref[:, : d // 2], rtol=1e-4, atol=1e-2)
 
 
 def test_constant_speed_fusion_is_exact():

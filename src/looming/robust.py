@@ -324,7 +324,7 @@ def _grid(n: int, min_wavelength_px: float, max_wavelength_frac: float, n_log_ra
     u = u_lo + du * np.arange(-m_lo, n_log_radius + m_hi)
     dphi = np.pi / n_orient
     phi = np.arange(n_orient) * dphi
-    # DFT cells of the half plane kx in [0, dft/2) (P is symmetric), layout of _half_power, in cycles per n px.
+    # DFT cells of the half plane kx in [0, dft/2) (P is symmetric), layout of _packed_from_half, in cycles per n px.
     f = np.fft.fftfreq(dft) * dft
     ky, kx = np.meshgrid(f, np.arange(dft // 2), indexing="ij")
     kr = np.hypot(kx, ky) * (n / dft)
@@ -391,8 +391,8 @@ def _config_grid(window_px: int, config: RobustConfig) -> _Grid:
 def _packed_from_half(d: int) -> Any:
     """Sparse 0/1 matrix ``U`` with ``P_half = U @ (A * A).ravel()``, ``A = cv2.dft(z)`` (packed, CCS).
 
-    ``P_half`` is ``|DFT(z)|^2`` on the half plane ``kx = 0 .. d/2 - 1`` (layout of
-    :func:`_half_power`): for ``0 < kx < d/2`` the packed columns ``2 kx - 1, 2 kx``
+    ``P_half`` is ``|DFT(z)|^2`` on the half plane ``kx = 0 .. d/2 - 1`` (all ``ky``,
+    row-major, P being symmetric): for ``0 < kx < d/2`` the packed columns ``2 kx - 1, 2 kx``
     hold ``Re, Im`` of column ``kx``; column 0 packs its own real-input transform
     along the rows (``Re F(0,0)``, then ``Re, Im`` pairs, then ``Re F(d/2, 0)``).
     """
@@ -416,30 +416,6 @@ def _packed_from_half(d: int) -> Any:
                 cols.append(np.array([r * d]))
     rows_a, cols_a = np.concatenate(rows), np.concatenate(cols)
     return sparse.csr_matrix((np.ones(rows_a.size), (rows_a, cols_a)), shape=(d * h, d * d))
-
-
-def _half_power(z: np.ndarray) -> np.ndarray:
-    """``|DFT(z)|^2`` on the half plane ``kx = 0 .. d/2 - 1`` (all ``ky``), from OpenCV's packed real DFT.
-
-    ``z`` is real, ``d x d`` with ``d`` even.  In the packed (CCS) layout the
-    columns ``2 kx - 1, 2 kx`` hold ``Re, Im`` of column ``kx`` for
-    ``0 < kx < d/2``; column 0 packs the real-input column transform the same
-    way along its rows.
-    """
-    d = z.shape[0]
-    a = cv2.dft(z)
-    p = np.empty((d, d // 2), np.float32)
-    c = np.ascontiguousarray(a[:, 1 : d - 1]).view(np.complex64)
-    p[:, 1:] = (c * c.conj()).real
-    c0 = a[:, 0] * a[:, 0]
-    h = d // 2
-    col = np.empty(d, np.float32)
-    col[0] = c0[0]
-    col[h] = c0[d - 1]
-    col[1:h] = c0[1 : d - 1 : 2] + c0[2 : d - 1 : 2]
-    col[h + 1 :] = col[h - 1 : 0 : -1]
-    p[:, 0] = col
-    return p
 
 
 @lru_cache(maxsize=32)
