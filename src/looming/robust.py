@@ -1143,18 +1143,27 @@ class RobustMethod:
         wmax = spec.grid.dft / n - 1e-6
         guesses = [1.0 + self._looming * x] if math.isfinite(self._looming) else [1.0, None]
         m = None
+        enlarged_outside = False
         for g in guesses:
             ms = math.exp(m.log_scale) if g is None else g
             ms = min(max(ms, 0.6), wmax)
             spec_b = window_spectrum(gray, fixation_xy, n, cfg, ms, check=False) if abs(ms - 1.0) > 1e-3 else spec
-            if not spec_b.valid:  # enlarged window leaves the image: fall back to the plain one
-                spec_b = spec
-                ms = 1.0
+            if not spec_b.valid:
+                # The enlarged window leaves the image.  The plain window would see a
+                # smaller surface patch than the reference and bias the scale low, so
+                # no estimate is better than a wrong one.
+                enlarged_outside = True
+                break
             m = match_spectra(ref.spec, spec_b, math.log(ms), 0.0, cfg.iterations)
             if not m.valid:
                 break
-        assert m is not None
         self._hist.append(_Past(t_s, spec, slant_static, tilt, rate, sub_specs=subs))
+        if enlarged_outside:
+            return LoomingEstimate.invalid(
+                t_s, "the window enlarged by the expected magnification leaves the image (fixation too near the border)",
+                self.name, slant_rad=slant, tilt_rad=tilt, density=math.nan, extras=extras,
+            )
+        assert m is not None
         if not m.valid or m.corr < cfg.min_match_corr:
             reason = m.reason if not m.valid else f"frames do not match (spectral correlation {m.corr:.2f} < {cfg.min_match_corr})"
             self._looming = math.nan
