@@ -19,7 +19,7 @@ from looming import LoomingError  # noqa: E402
 from looming.cli import main  # noqa: E402
 from looming.sim import Cylinder, PerceptionConfig, SimConfig, WorldConfig, generate_world, make_world, run_episode  # noqa: E402
 from looming.sim.controller import choose_heading, obstacle_from_sighting, segment_clearance_m  # noqa: E402
-from looming.sim.perception import Sighting, textured_runs, true_sighting  # noqa: E402
+from looming.sim.perception import textured_runs, true_sighting  # noqa: E402
 from looming.sim.vehicle import integrate_twist, quat_from_yaw, yaw_from_quat  # noqa: E402
 
 

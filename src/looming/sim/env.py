@@ -37,7 +37,7 @@ except ImportError as exc:  # pragma: no cover - gymnasium is in the 'sim' extra
 
     raise LoomingError(f"the environment needs gymnasium: pip install 'looming[sim]' ({exc})") from None
 
-from .config import PerceptionConfig, SimConfig
+from .config import SimConfig
 from .episode import ClosedLoop
 from .vehicle import roll_pitch_from_quat
 from .world import World
@@ -80,8 +80,7 @@ class LoomingAvoidanceEnv(gym.Env):
     ) -> None:
         cfg = config or SimConfig()
         if perception is not None:
-            cfg = dataclasses.replace(cfg, perception=dataclasses.replace(cfg.perception, mode=perception))
-            PerceptionConfig.__post_init__(cfg.perception)
+            cfg = dataclasses.replace(cfg, perception=dataclasses.replace(cfg.perception, mode=perception))  # validated by PerceptionConfig
         if n_obstacles is not None:
             cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, n_obstacles=n_obstacles))
         if render_mode not in (None, "rgb_array"):

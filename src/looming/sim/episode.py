@@ -18,12 +18,11 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ..types import LoomingError
 from .config import SimConfig
 from .controller import ControlDecision, ThreatController, twist_command
 from .perception import MeasuredPerception, NoPerception, OraclePerception, Sighting
 from .simulator import CourseSim
-from .vehicle import matrix_from_quat, roll_pitch_from_quat, yaw_from_quat
+from .vehicle import roll_pitch_from_quat, yaw_from_quat
 from .world import World, generate_world
 
 __all__ = ["ClosedLoop", "EpisodeResult", "run_episode", "summarize_episodes"]
