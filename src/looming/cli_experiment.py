@@ -18,10 +18,11 @@ experiment_app = typer.Typer(help="The paper's section 4 experiments on exactly 
 
 
 def _check_methods(methods: list[str]) -> list[str]:
-    from .methods import method_class
+    """Check each method spec (``name`` or ``name:key=value:...``); raises LoomingError naming a bad one."""
+    from .methods import method_class, parse_method_spec
 
     for m in methods:
-        method_class(m)  # raises LoomingError naming the unknown method
+        method_class(parse_method_spec(m)[0])
     return methods
 
 
@@ -35,7 +36,7 @@ def approach(
     slant: float = typer.Option(0.0, "--slant", help="slant of the surface in degrees"),
     tilt: float = typer.Option(90.0, "--tilt", help="tilt direction in the image, degrees"),
     rotation_deg_per_step: float = typer.Option(0.0, "--rotation-deg-per-step", help="the surface turns by this much per step"),
-    method: str = typer.Option("paper", "--method", help="estimation method; comma-separate to compare several"),
+    method: str = typer.Option("paper", "--method", help="estimation method, with options as name:key=value; comma-separate to compare several"),
     start_mm: float = typer.Option(1000.0, "--start-mm"),
     step_mm: float = typer.Option(20.0, "--step-mm"),
     end_mm: float = typer.Option(400.0, "--end-mm"),

@@ -16,11 +16,12 @@ when used.
 from __future__ import annotations
 
 import importlib
+import json
 from typing import Any
 
 from .types import LoomingError
 
-__all__ = ["METHODS", "register_method", "make_method", "available_methods", "method_class"]
+__all__ = ["METHODS", "register_method", "make_method", "available_methods", "method_class", "parse_method_spec"]
 
 # name -> "module:Class"
 METHODS: dict[str, str] = {
@@ -66,3 +67,22 @@ def available_methods() -> list[str]:
 def make_method(name: str, camera: Any, window_px: int, **options: Any) -> Any:
     cls = method_class(name)
     return cls(camera, window_px, **options)
+
+
+def parse_method_spec(spec: str) -> tuple[str, dict[str, Any]]:
+    """``"horn:model=planar_roll:levels=4"`` -> ``("horn", {"model": "planar_roll", "levels": 4})``.
+
+    A method name, then options as ``key=value`` after colons; a value is read
+    as JSON when it parses (numbers, ``true``, lists), else kept as a string.
+    """
+    name, *parts = spec.split(":")
+    options: dict[str, Any] = {}
+    for part in parts:
+        key, eq, value = part.partition("=")
+        if not eq or not key:
+            raise LoomingError(f"method option {part!r} in {spec!r} must read key=value")
+        try:
+            options[key] = json.loads(value)
+        except ValueError:
+            options[key] = value
+    return name, options

@@ -17,6 +17,7 @@ from typing import Any, Iterable, Sequence
 import numpy as np
 
 from ..estimator import LoomingEstimator
+from ..methods import parse_method_spec
 from ..types import LoomingError
 from .scenes import ApproachScene
 
@@ -88,7 +89,8 @@ def run_approach(
     ----------
     scene : ApproachScene
     method : str
-        Any name of :func:`looming.methods.available_methods`.
+        Any name of :func:`looming.methods.available_methods`, optionally with
+        options: ``"robust:blur_sigma_px=1.5"`` (the label kept in the result).
     slant_rate : {"external", "image"}
         Where ``d(theta)/dt`` comes from: the scene's encoder (the paper's
         protocol) or the image.
@@ -99,7 +101,8 @@ def run_approach(
     """
     if slant_rate not in SLANT_RATE_SOURCES:
         raise LoomingError(f"slant rate source must be one of {SLANT_RATE_SOURCES}, got {slant_rate!r}")
-    est = LoomingEstimator(scene.camera, scene.window_px, method=method, **options)
+    name, spec_options = parse_method_spec(method)
+    est = LoomingEstimator(scene.camera, scene.window_px, method=name, **{**spec_options, **options})
     frames: list[dict[str, Any]] = []
     densities: list[float] = []
     for fr in scene.frames():
