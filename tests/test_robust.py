@@ -328,3 +328,30 @@ def test_density_scales_as_range():
     res = run((scene, fr))
     for f, e in res[1:]:
         assert e.density == pytest.approx(f.range_mm / fr[0].range_mm, rel=0.02)
+
+
+def _render_fronto(tex, R, spin_rad=0.0):
+    from looming.render import render_plane
+
+    cam = Camera(512, 512, 800.0)
+    return render_plane(cam, tex, plane_from_slant_tilt(R, 0.0, 0.0, spin_rad=spin_rad), roi=(116, 116, 396, 396))
+
+
+@pytest.mark.parametrize("step_mm,roll_deg", [(100.0, 0.0), (20.0, 5.0)])
+def test_large_steps_and_fast_roll(step_mm, roll_deg):
+    """11-25 % expansion per frame, or a 5 degree roll per frame: the baseline shrinks to keep
+    the spectra within reach (measured: 0.3 % and 2.5 % median on gravel and blobs in `looming bench`)."""
+    from looming.textures import load_texture
+
+    tex = load_texture("gravel")
+    cam = Camera(512, 512, 800.0)
+    est = LoomingEstimator(cam, 200, method="robust")
+    errs = []
+    n = int(round(600.0 / step_mm)) + 1 if roll_deg == 0 else 12
+    for k in range(n):
+        R = 1000.0 - step_mm * k
+        e = est.update(_render_fronto(tex, R, math.radians(roll_deg * k)), float(k))
+        if e.valid:
+            errs.append(abs(e.looming_per_s - step_mm / R) / (step_mm / R))
+    assert len(errs) >= n - 2
+    assert float(np.median(errs)) < 0.05

@@ -185,6 +185,10 @@ class RobustConfig:
         Baseline in frames: each new frame is matched against the frame this
         many frames back (temporal fusion, module docstring; no lag at
         constant speed, 2 frames' delay in a changing speed for 4).
+    max_baseline_scale, max_baseline_rotation_rad : float
+        The baseline shrinks below ``history`` frames when the predicted
+        magnification (or image rotation) over it would exceed these: large
+        steps and fast roll keep the two spectra within the matcher's reach.
     iterations : int
         Gauss-Newton iterations per match.
     min_contrast : float
@@ -234,6 +238,8 @@ class RobustConfig:
     n_orient: int = 32
     dft_pad: float = 1.28
     history: int = 4
+    max_baseline_scale: float = 1.3
+    max_baseline_rotation_rad: float = 0.2
     iterations: int = 2
     min_contrast: float = 0.01
     max_fine_ratio: float = 0.5
@@ -258,6 +264,10 @@ class RobustConfig:
             raise LoomingError(f"n_orient must be a multiple of 4, got {self.n_orient!r}")
         if not (np.isfinite(self.blur_sigma_px) and self.blur_sigma_px >= 0):
             raise LoomingError(f"blur_sigma_px must be >= 0, got {self.blur_sigma_px!r}")
+        if not (np.isfinite(self.max_baseline_scale) and self.max_baseline_scale > 1.0):
+            raise LoomingError(f"max_baseline_scale must be > 1, got {self.max_baseline_scale!r}")
+        if not (np.isfinite(self.max_baseline_rotation_rad) and self.max_baseline_rotation_rad > 0):
+            raise LoomingError(f"max_baseline_rotation_rad must be > 0, got {self.max_baseline_rotation_rad!r}")
         if not (1.0 <= self.dft_pad <= 2.0):
             raise LoomingError(f"dft_pad must be in [1, 2], got {self.dft_pad!r}")
 
@@ -1072,6 +1082,7 @@ class RobustMethod:
     def reset(self) -> None:
         self._hist: deque[_Past] = deque(maxlen=self.config.history)
         self._looming: float = math.nan
+        self._rotation_rate: float = math.nan
         self._slant_prev: SpectralSlant | None = None
         self._frames = 0
         k = self._persp_every
@@ -1107,6 +1118,23 @@ class RobustMethod:
                 self._persp_cache = (math.atan(math.hypot(tx, ty)), math.atan2(ty, tx) % math.pi)
         return self._persp_cache
 
+    def _reference(self, t_s: float):
+        """The oldest past frame whose predicted magnification to now stays within
+        ``max_baseline_scale`` (the frame ``history`` back at ordinary speeds; a
+        shorter baseline when the image expands or turns fast)."""
+        cfg = self.config
+        if not math.isfinite(self._looming):
+            return self._hist[0]
+        lim = math.log(cfg.max_baseline_scale)
+        rot_lim = cfg.max_baseline_rotation_rad
+        for cand in self._hist:  # oldest first
+            x = t_s - cand.t_s
+            grow = abs(math.log1p(max(self._looming * x, -0.9)))
+            turn = abs(self._rotation_rate * x) if math.isfinite(self._rotation_rate) else 0.0
+            if grow <= lim and turn <= rot_lim:
+                return cand
+        return self._hist[-1]
+
     def update(self, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], slant_rate_rad_s: float | None) -> LoomingEstimate:
         cfg, n = self.config, self.window_px
         spec = window_spectrum(gray, fixation_xy, n, cfg)
@@ -1138,10 +1166,15 @@ class RobustMethod:
         if not self._hist:
             self._hist.append(_Past(t_s, spec, slant_static, tilt, rate, sub_specs=subs))
             return LoomingEstimate.invalid(t_s, "need a second frame", self.name, slant_rad=slant, tilt_rad=tilt, density=density, extras=extras)
-        ref = self._hist[0]
+        ref = self._reference(t_s)
         x = t_s - ref.t_s
         wmax = spec.grid.dft / n - 1e-6
-        guesses = [1.0 + self._looming * x] if math.isfinite(self._looming) else [1.0, None]
+        rho0 = self._rotation_rate * x if math.isfinite(self._rotation_rate) else 0.0
+        if math.isfinite(self._looming):
+            guesses = [1.0 + self._looming * x]
+        else:  # no prediction yet: a coarse search over scale and rotation, then refine
+            s0, rho0 = _coarse_scale_rotation(ref.spec, spec)
+            guesses = [math.exp(s0), None]
         m = None
         enlarged_outside = False
         for g in guesses:
@@ -1154,7 +1187,7 @@ class RobustMethod:
                 # no estimate is better than a wrong one.
                 enlarged_outside = True
                 break
-            m = match_spectra(ref.spec, spec_b, math.log(ms), 0.0, cfg.iterations)
+            m = match_spectra(ref.spec, spec_b, math.log(ms), rho0 if g is not None else m.rotation_rad, cfg.iterations)
             if not m.valid:
                 break
         self._hist.append(_Past(t_s, spec, slant_static, tilt, rate, sub_specs=subs))
@@ -1167,6 +1200,7 @@ class RobustMethod:
         if not m.valid or m.corr < cfg.min_match_corr:
             reason = m.reason if not m.valid else f"frames do not match (spectral correlation {m.corr:.2f} < {cfg.min_match_corr})"
             self._looming = math.nan
+            self._rotation_rate = math.nan
             while len(self._hist) > 1:
                 self._hist.popleft()
             return LoomingEstimate.invalid(t_s, reason, self.name, slant_rad=slant, tilt_rad=tilt, density=math.nan, extras=extras)
@@ -1208,6 +1242,7 @@ class RobustMethod:
         self._hist[-1] = _Past(t_s, spec, slant_static, tilt, rate, motion_slant, subs, txy, log_range)
         L = math.expm1(ell) / x  # looming_from_log_range_ratios for one baseline
         self._looming = L
+        self._rotation_rate = m.rotation_rad / x
         conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr)
         conf = float(np.clip(conf_match, 0.0, 1.0) * min(1.0, spec.contrast / (5.0 * cfg.min_contrast)))
         extras.update({"strain_pq": (round(m.strain_p, 5), round(m.strain_q, 5)), "log_scale": round(m.log_scale, 5), "corr": m.corr, "baseline_s": x, "log_range_ratio": ell, "rotation_rad": m.rotation_rad})
