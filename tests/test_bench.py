@@ -46,11 +46,6 @@ def test_sequences_carry_exact_ground_truth():
     assert ratio == pytest.approx(0.1, abs=0.01)
 
 
-def test_method_spec_with_options():
-    assert b.parse_method_spec("horn:model=planar_roll:levels=4") == ("horn", {"model": "planar_roll", "levels": 4})
-    assert b.parse_method_spec("paper") == ("paper", {})
-
-
 def test_config_rejects_unknown_condition():
     with pytest.raises(b.LoomingError, match="unknown condition 'fog'"):
         b.BenchConfig(conditions=("fog",))

@@ -55,7 +55,7 @@ import numpy as np
 from .estimator import LoomingEstimator
 from .geometry import Camera, CameraPose, plane_from_slant_tilt, rotation_about_axis
 from .io import atomic_path, atomic_write_text, ensure_dir
-from .methods import available_methods
+from .methods import available_methods, parse_method_spec
 from .render import CameraEffects, apply_effects, render_plane, to_uint8
 from .textures import Texture, brodatz_dir, load_texture, make_blobs
 from .types import LoomingError
@@ -63,7 +63,6 @@ from .types import LoomingError
 __all__ = [
     "CONDITIONS",
     "BenchConfig",
-    "parse_method_spec",
     "quick_config",
     "BenchSequence",
     "BenchRow",
@@ -89,7 +88,7 @@ class BenchConfig:
     ----------
     methods : tuple of str or None
         Method names, each optionally with options (``"horn:model=planar_roll"``,
-        see :func:`parse_method_spec`); None: every name of
+        see :func:`looming.methods.parse_method_spec`); None: every name of
         :func:`looming.methods.available_methods` with its defaults.
     conditions : tuple of str
         A subset of :data:`CONDITIONS`.
@@ -173,25 +172,6 @@ class BenchConfig:
         d = asdict(self)
         d["camera"] = {"width": self.camera.width, "height": self.camera.height, "focal_px": self.camera.focal_px}
         return d
-
-
-def parse_method_spec(spec: str) -> tuple[str, dict[str, Any]]:
-    """``"horn:model=planar_roll:levels=4"`` -> ``("horn", {"model": "planar_roll", "levels": 4})``.
-
-    A method name, then options as ``key=value`` after colons; a value is read
-    as JSON when it parses (numbers, ``true``, lists), else kept as a string.
-    """
-    name, *parts = spec.split(":")
-    options: dict[str, Any] = {}
-    for part in parts:
-        key, eq, value = part.partition("=")
-        if not eq or not key:
-            raise LoomingError(f"method option {part!r} in {spec!r} must read key=value")
-        try:
-            options[key] = json.loads(value)
-        except ValueError:
-            options[key] = value
-    return name, options
 
 
 def quick_config(**overrides: Any) -> BenchConfig:
