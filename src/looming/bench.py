@@ -294,14 +294,14 @@ def _blobs_sheet(size_px: int, radius_px: float) -> tuple[np.ndarray, np.ndarray
 
 def _dynamic_textures(cfg: BenchConfig, n_frames: int, rng: np.random.Generator) -> list[Texture]:
     """The ``blobs`` sheet, then the same sheet with ``redraw_fraction`` of its discs moved, frame after frame."""
-    from .textures import _draw_discs  # the disc painter of make_blobs (private there)
+    from .textures import draw_discs
 
     size_px, radius_px, min_dist = 1024, 5.0, 4.8 * 5.0  # make_blobs' defaults, as load_texture("blobs")
     img, centres = _blobs_sheet(size_px, radius_px)
     texs = [Texture("blobs_dynamic", img, 0.5, "wrap")]
     for _ in range(1, n_frames):
         centres = redraw_discs(centres, cfg.redraw_fraction, size_px, min_dist, rng)
-        texs.append(Texture("blobs_dynamic", _draw_discs(size_px, centres, radius_px), 0.5, "wrap"))
+        texs.append(Texture("blobs_dynamic", draw_discs(size_px, centres, radius_px), 0.5, "wrap"))
     return texs
 
 

@@ -33,6 +33,7 @@ __all__ = [
     "brodatz_names",
     "make_blobs",
     "make_dots",
+    "draw_discs",
     "ISOTROPIC",
 ]
 
@@ -126,7 +127,7 @@ def _poisson_disc_centres(size_px: int, min_dist: float, n_target: int, rng: np.
     return np.array(pts, dtype=float).reshape(-1, 2)
 
 
-def _draw_discs(size_px: int, centres: np.ndarray, radius_px: float, supersample: int = 4) -> np.ndarray:
+def draw_discs(size_px: int, centres: np.ndarray, radius_px: float, supersample: int = 4) -> np.ndarray:
     """Black discs on white on a torus, anti-aliased by supersampling."""
     s = supersample
     big = np.ones((size_px * s, size_px * s), dtype=np.float32)
@@ -160,7 +161,7 @@ def make_blobs(
     rng = np.random.default_rng(rng)
     n_target = int(fill * size_px * size_px / (np.pi * radius_px**2))
     centres = _poisson_disc_centres(size_px, min_dist_factor * radius_px, n_target, rng)
-    return _draw_discs(size_px, centres, radius_px), centres
+    return draw_discs(size_px, centres, radius_px), centres
 
 
 def make_dots(size_px: int = 1024, spacing_px: float = 22.0, radius_px: float = 4.0, jitter: float = 0.2, rng: np.random.Generator | int | None = 1) -> np.ndarray:
@@ -178,7 +179,7 @@ def make_dots(size_px: int = 1024, spacing_px: float = 22.0, radius_px: float = 
         for c in range(n_cols):
             pts.append(((c + 0.5 * (r % 2)) * sx, r * sy))
     pts = np.array(pts) + rng.uniform(-jitter, jitter, (len(pts), 2)) * spacing_px * 0.5
-    return _draw_discs(size_px, np.mod(pts, size_px), radius_px)
+    return draw_discs(size_px, np.mod(pts, size_px), radius_px)
 
 
 def brodatz_dir() -> Path | None:
