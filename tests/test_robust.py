@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from looming import Camera, LoomingEstimator, LoomingError, relative_scale
-from looming.experiments.approach import _CachedScene, run_approach
+from looming.experiments.approach import run_approach
 from looming.experiments.scenes import ApproachScene
 from looming.geometry import plane_from_slant_tilt
 from looming.render import render_plane

@@ -36,12 +36,6 @@ for _mod in _AREAS:
             raise
 
 
-def fail(message: str, code: int = 2) -> "typer.Exit":
-    """Print one line on stderr and return an Exit to raise."""
-    typer.echo(f"error: {message}", err=True)
-    return typer.Exit(code)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI with ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
 

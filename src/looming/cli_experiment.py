@@ -54,10 +54,8 @@ def approach(
         texture=texture, slant_deg=slant, tilt_deg=tilt, rotation_deg_per_step=rotation_deg_per_step,
         start_mm=start_mm, step_mm=step_mm, end_mm=end_mm, window_px=window_px,
     )
-    from .experiments.approach import _CachedScene
-
-    cached = _CachedScene(scene, list(scene.frames()))
-    results = [run_approach(cached, m, slant_rate=slant_rate) for m in methods]  # type: ignore[arg-type]
+    rendered = scene.rendered()
+    results = [run_approach(rendered, m, slant_rate=slant_rate) for m in methods]  # type: ignore[arg-type]
     tag = f"{results[0].texture}_slant{slant:g}" + (f"_rot{rotation_deg_per_step:+g}" if rotation_deg_per_step else "")
     plot_looming(results, out / f"looming_{tag}.png")
     plot_density(results[0], out / f"density_{tag}_{results[0].method}.png")

@@ -109,17 +109,16 @@ class PaperMethod:
         cfg = self.config
         win = extract_window(gray, fixation_xy, self.window_px, cfg.density.margin_px)
         if win is None:
-            self._prev = None
+            self.reset()  # the run of densities is broken: start again
             return LoomingEstimate.invalid(t_s, "window leaves the image", self.name)
         if not np.all(np.isfinite(win)):
-            self._prev = None
+            self.reset()
             return LoomingEstimate.invalid(t_s, "window holds NaN or infinite pixels", self.name)
         d = paper_density(win, cfg.density)
         sl = paper_slant_from_directional(d.angles_rad, d.directional)
         extras = {"count": d.count, "edge_fraction": d.edge_fraction}
         if d.count < cfg.min_count:
-            self._prev = None
-            self._raw.clear()
+            self.reset()
             return LoomingEstimate.invalid(
                 t_s, f"too little texture in the window ({d.count} primitives < {cfg.min_count})", self.name,
                 density=d.gamma, extras=extras,

@@ -6,6 +6,6 @@ plots (the only module here that imports matplotlib).
 """
 
 from .approach import ApproachResult, SuiteRow, run_approach, run_suite, suite_cases
-from .scenes import ApproachScene, SceneFrame
+from .scenes import ApproachScene, RenderedScene, SceneFrame
 
-__all__ = ["ApproachScene", "SceneFrame", "ApproachResult", "SuiteRow", "run_approach", "run_suite", "suite_cases"]
+__all__ = ["ApproachScene", "RenderedScene", "SceneFrame", "ApproachResult", "SuiteRow", "run_approach", "run_suite", "suite_cases"]

@@ -157,26 +157,12 @@ def run_suite(
     for tex in textures:
         for slant, rot in cases:
             scene = ApproachScene(texture=tex, slant_deg=slant, rotation_deg_per_step=rot, window_px=window_px, **scene_kw)
-            frames = list(scene.frames())  # render once, feed every method
-            cached = _CachedScene(scene, frames)
+            rendered = scene.rendered()  # render once, feed every method
             for m in methods:
-                res = run_approach(cached, m)  # type: ignore[arg-type]
+                res = run_approach(rendered, m)  # type: ignore[arg-type]
                 rows.append(SuiteRow(res.texture, slant, rot, m, **res.summary))  # type: ignore[arg-type]
                 if keep_results:
                     results.append(res)
                 if progress is not None:
                     progress(rows[-1])
     return rows, results
-
-
-class _CachedScene:
-    """An :class:`ApproachScene` whose frames were rendered already."""
-
-    def __init__(self, scene: ApproachScene, frames: list) -> None:
-        self._scene, self._frames = scene, frames
-
-    def __getattr__(self, name: str) -> Any:
-        return getattr(self._scene, name)
-
-    def frames(self):  # noqa: D401
-        return iter(self._frames)

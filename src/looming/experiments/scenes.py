@@ -23,7 +23,7 @@ from ..render import CameraEffects, render_plane
 from ..textures import Texture, load_texture
 from ..types import LoomingError
 
-__all__ = ["ApproachScene", "SceneFrame"]
+__all__ = ["ApproachScene", "RenderedScene", "SceneFrame"]
 
 DEFAULT_CAMERA = Camera(width=512, height=512, focal_px=800.0)
 
@@ -148,3 +148,22 @@ class ApproachScene:
                 slant_rad=self.slant_at(t), tilt_rad=math.radians(self.tilt_deg) % math.pi,
                 slant_rate_rad_s=math.radians(self.rotation_deg_per_step) / self.frame_period_s,
             )
+
+    def rendered(self) -> "RenderedScene":
+        """The sequence rendered once, to feed several methods the same frames."""
+        return RenderedScene(self)
+
+
+class RenderedScene:
+    """An :class:`ApproachScene` rendered once: ``frames()`` replays the same frames;
+    every other attribute is the scene's."""
+
+    def __init__(self, scene: ApproachScene) -> None:
+        self.scene = scene
+        self._frames = list(scene.frames())
+
+    def __getattr__(self, name: str):
+        return getattr(self.scene, name)
+
+    def frames(self) -> Iterator[SceneFrame]:
+        return iter(self._frames)
