@@ -30,7 +30,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 from looming import LoomingEstimator  # noqa: E402
-from looming.experiments.scenes import ApproachScene  # noqa: E402
+from looming.synthetic.scenes import ApproachScene  # noqa: E402
 
 
 def _parse(spec: str) -> tuple[str, dict]:

@@ -13,7 +13,7 @@ row (tilted 30 degrees, turning 1 degree per step, slant rate from the
 
 Targets (robust): median relative looming error <= 5 % in every translation
 row, no row above 10 %, rotating rows <= 8 %; slant MAE <= 3 deg at slants 30
-and 45 on the isotropic textures (``looming.textures.ISOTROPIC``);
+and 45 on the isotropic textures (``looming.synthetic.textures.ISOTROPIC``);
 ``relative_scale`` within 2 % from 1.02 to 2.  Prints markdown tables and a
 list of the targets with PASS/FAIL; exits 1 if a target fails.
 """
@@ -30,12 +30,12 @@ from pathlib import Path
 import numpy as np
 
 from looming import relative_scale
-from looming.experiments.approach import run_suite, suite_cases
-from looming.experiments.figures import suite_table_markdown
-from looming.experiments.scenes import DEFAULT_CAMERA
-from looming.geometry import plane_from_slant_tilt
-from looming.render import render_plane
-from looming.textures import ISOTROPIC, brodatz_names, embedded_texture_names, load_texture
+from looming.core.geometry import plane_from_slant_tilt
+from looming.evaluation.reports import suite_table_markdown
+from looming.evaluation.suite import run_suite, suite_cases
+from looming.synthetic.render import render_plane
+from looming.synthetic.scenes import DEFAULT_CAMERA
+from looming.synthetic.textures import ISOTROPIC, brodatz_names, embedded_texture_names, load_texture
 
 SCALES = (1.02, 1.05, 1.1, 1.25, 1.5, 2.0)
 
@@ -84,8 +84,8 @@ def figure(path: Path, texture: str = "gravel", slant_deg: float = 45.0) -> None
     import matplotlib.pyplot as plt
 
     from looming import LoomingEstimator
-    from looming.experiments.scenes import ApproachScene
     from looming.robust import window_spectrum
+    from looming.synthetic.scenes import ApproachScene
 
     scene = ApproachScene(texture, slant_deg=slant_deg)
     frames = list(scene.frames())

@@ -5,7 +5,7 @@ A camera without a fixating head approaches a textured plane from 1000 to
 while the surface point it started on drifts up to ~150 px from the image
 centre and the camera yaws up to 10 degrees.  For each sequence three runs:
 
-* ``virtual``: :class:`looming.fixation.VideoLoomingEstimator` tracks the
+* ``virtual``: :class:`looming.video.VideoLoomingEstimator` tracks the
   point and warps each frame by ``K R K^-1`` so that it sits on the optical
   axis (the method of issue 6);
 * ``plain``: the same tracker, the window cut at the tracked point in the
@@ -30,7 +30,6 @@ Run::
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -38,9 +37,9 @@ import time
 import numpy as np
 
 from looming import LoomingEstimator, available_methods
-from looming.fixation import VideoLoomingEstimator
-from looming.render import CameraEffects
-from looming.video import FreeCameraScene
+from looming.synthetic.render import CameraEffects
+from looming.synthetic.scenes import FreeCameraScene
+from looming.video import VideoLoomingEstimator
 
 # (label, scene keywords): drift up to ~150 px, yaw up to 10 degrees
 MOTIONS = [
@@ -110,7 +109,7 @@ def write_video(path: str, texture: str) -> int:
     """Render the yaw10 free-camera sequence (full frames, colour-tinted) into an MP4 at 10 frames/s."""
     import cv2
 
-    from looming.render import to_uint8
+    from looming.synthetic.render import to_uint8
 
     scene = FreeCameraScene(texture=texture, **dict(MOTIONS)["yaw10"])
     vw = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*"mp4v"), 10.0, (scene.camera.width, scene.camera.height))
@@ -147,7 +146,7 @@ def plot_series(path: str, series: dict, title: str) -> None:
 
 def focal_sensitivity(scales: list[float], texture: str, spec: str) -> int:
     """Median relative error with virtual fixation when the estimator's focal length is wrong by a factor."""
-    from looming.geometry import Camera
+    from looming.core.geometry import Camera
 
     method, opts = parse_method(spec)
     scene = FreeCameraScene(texture=texture, roi_px=ROI_PX, **dict(MOTIONS)["yaw10"])
@@ -214,7 +213,7 @@ def main(argv: list[str] | None = None) -> int:
         out["methods"][method] = {"median_rel_err": summ, "sequences": rows[method]}
     print(f"({time.time() - t0:.0f} s)")
     if args.json:
-        from looming.io import atomic_write_json
+        from looming.core.io import atomic_write_json
 
         atomic_write_json(args.json, out)
     return 0

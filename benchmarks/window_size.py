@@ -20,9 +20,9 @@ import sys
 
 import numpy as np
 
-from looming.experiments.approach import run_suite, suite_cases
-from looming.experiments.figures import suite_table_markdown
-from looming.textures import brodatz_names, embedded_texture_names
+from looming.evaluation.reports import suite_table_markdown
+from looming.evaluation.suite import run_suite, suite_cases
+from looming.synthetic.textures import brodatz_names, embedded_texture_names
 
 
 def _pct(x: float | None) -> str:

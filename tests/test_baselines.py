@@ -15,16 +15,16 @@ import numpy as np
 import pytest
 
 from looming import Camera, LoomingError
-from looming.baselines.common import looming_from_log_scale
 from looming.baselines.ecc_affine import ecc_log_scale
 from looming.baselines.flow_divergence import FlowDivergenceConfig, affine_fit_to_flow, flow_divergence_log_scale
 from looming.baselines.horn import HornConfig, horn_log_scale
 from looming.baselines.keypoint_scale import median_distance_ratio
-from looming.estimator import LoomingEstimator
-from looming.geometry import CameraPose, plane_from_slant_tilt, rotation_about_axis
-from looming.image import extract_window
-from looming.render import render_plane
-from looming.textures import load_texture
+from looming.core.estimator import LoomingEstimator
+from looming.core.geometry import CameraPose, plane_from_slant_tilt, rotation_about_axis
+from looming.core.image import extract_window
+from looming.core.kinematics import looming_from_log_scale
+from looming.synthetic.render import render_plane
+from looming.synthetic.textures import load_texture
 
 CAM = Camera(512, 512, 800.0)
 ROI = (100, 100, 412, 412)  # the 200 px window at the principal point plus 56 px each side
@@ -211,13 +211,17 @@ def test_looming_from_log_scale_by_hand():
 
 
 def test_scheme_is_applied_in_the_stream(frames):
-    # log_scale_step is the raw ln m whatever the scheme; looming follows the scheme.
+    # the measured ln m is the same whatever the scheme; looming follows the scheme, and
+    # log_scale_step is ln(1 + L dt) of the looming reported (the result contract).
     f = [frames[("gravel", 1000.0)], frames[("gravel", 980.0)]]
     e_cs = _pair_estimate("ecc_affine", *f)
     e_bw = _pair_estimate("ecc_affine", *f, scheme="backward")
-    assert e_bw.log_scale_step == pytest.approx(e_cs.log_scale_step)
-    assert e_bw.looming_per_s == pytest.approx(e_cs.log_scale_step)
-    assert e_cs.looming_per_s == pytest.approx(math.expm1(e_cs.log_scale_step))
+    s = e_cs.extras["log_scale_measured"]
+    assert e_bw.extras["log_scale_measured"] == pytest.approx(s)
+    assert e_bw.looming_per_s == pytest.approx(s)
+    assert e_cs.looming_per_s == pytest.approx(math.expm1(s))
+    assert e_cs.log_scale_step == pytest.approx(s, rel=1e-12)
+    assert e_bw.log_scale_step == pytest.approx(math.log1p(s), rel=1e-12)
 
 
 def test_median_distance_ratio_by_hand():

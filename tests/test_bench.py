@@ -10,13 +10,15 @@ import sys
 import numpy as np
 import pytest
 
-from looming import bench as b
+from looming import LoomingError
 from looming.cli import main
+from looming.evaluation import bench as b
+from looming.evaluation.figures import plot_bench
 
 
 def test_redraw_discs_keeps_count_and_spacing_and_moves_the_share():
     rng = np.random.default_rng(3)
-    from looming.textures import make_blobs
+    from looming.synthetic.textures import make_blobs
 
     _, c0 = make_blobs(256, 5.0, rng=1)
     c1 = b.redraw_discs(c0, 0.3, 256, 24.0, rng)
@@ -47,7 +49,7 @@ def test_sequences_carry_exact_ground_truth():
 
 
 def test_config_rejects_unknown_condition():
-    with pytest.raises(b.LoomingError, match="unknown condition 'fog'"):
+    with pytest.raises(LoomingError, match="unknown condition 'fog'"):
         b.BenchConfig(conditions=("fog",))
 
 
@@ -96,11 +98,11 @@ def test_failed_plot_leaves_no_png(tmp_path, monkeypatch):
     monkeypatch.setattr(matplotlib.figure.Figure, "savefig", boom)
     rows = [b.BenchRow("horn", "standard", 0.01, 2.0, 1.0, 10.0, 5)]
     with pytest.raises(OSError):
-        b.plot_bench(rows, tmp_path / "bench.png")
+        plot_bench(rows, tmp_path / "bench.png")
     assert list(tmp_path.iterdir()) == []
 
 
 def test_bench_module_does_not_import_matplotlib():
-    code = "import sys, looming.bench, looming.baselines.horn; print('matplotlib' in sys.modules, 'typer' in sys.modules)"
+    code = "import sys, looming.evaluation.bench, looming.baselines.horn; print('matplotlib' in sys.modules, 'typer' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
     assert out == ["False", "False"]

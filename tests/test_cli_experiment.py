@@ -8,7 +8,7 @@ from looming.cli import main
 
 
 def test_approach_json(capsys, tmp_path):
-    rc = main(["experiment", "approach", "--texture", "blobs", "--slant", "30", "--end-mm", "800", "--json", "--out", str(tmp_path)])
+    rc = main(["experiment", "approach", "--method", "paper", "--texture", "blobs", "--slant", "30", "--end-mm", "800", "--json", "--out", str(tmp_path)])
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert d["texture"] == "blobs" and d["slant_deg"] == 30 and d["method"] == "paper"
@@ -57,7 +57,7 @@ def test_console_script_exit_code():
 
 def test_core_does_not_import_plotting_or_cli():
     code = (
-        "import sys, looming, looming.estimator, looming.render, looming.experiments, looming.density, looming.slant;"
+        "import sys, looming, looming.core.estimator, looming.synthetic.render, looming.evaluation, looming.paper.density, looming.paper.slant;"
         "print(any(m in sys.modules for m in ('matplotlib', 'typer', 'mujoco')))"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from looming.cli import main
-from looming.geometry import Camera
-from looming.render import to_uint8
-from looming.video import FreeCameraScene
+from looming.core.geometry import Camera
+from looming.synthetic.render import to_uint8
+from looming.synthetic.scenes import FreeCameraScene
 
 CAM = Camera(192, 160, 240.0)
 ARGS = ["--focal-px", "240", "--window-px", "64", "--method", "paper", "--no-progress"]

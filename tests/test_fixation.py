@@ -10,19 +10,18 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from looming import LoomingError, available_methods
-from looming.fixation import (
+from looming.core.geometry import Camera, CameraPose, looming_from_range_fn, plane_from_slant_tilt, rotation_about_axis, rotation_fixating
+from looming.synthetic.render import CameraEffects, apply_effects, render_plane
+from looming.synthetic.scenes import FreeCameraScene
+from looming.synthetic.textures import load_texture
+from looming.video import (
     FixationTracker,
     VideoLoomingEstimator,
     choose_fixation,
-    rotation_fixating,
     track_fixation,
     virtual_fixation_frame,
     virtual_fixation_homography,
 )
-from looming.geometry import Camera, CameraPose, looming_from_range_fn, plane_from_slant_tilt, rotation_about_axis
-from looming.render import CameraEffects, apply_effects, render_plane
-from looming.textures import load_texture
-from looming.video import FreeCameraScene
 
 SMALL = Camera(320, 240, 400.0)
 
@@ -214,7 +213,7 @@ def test_core_imports_no_cli_or_plotting():
     import subprocess
     import sys
 
-    code = "import sys, looming.fixation, looming.video; print(sorted(m for m in ('matplotlib', 'typer', 'rich') if m in sys.modules))"
+    code = "import sys, looming.video, looming.video; print(sorted(m for m in ('matplotlib', 'typer', 'rich') if m in sys.modules))"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 

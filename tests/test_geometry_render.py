@@ -5,15 +5,15 @@ import numpy as np
 import pytest
 
 from looming import Camera, CameraPose, LoomingError, plane_from_slant_tilt
-from looming.geometry import (
+from looming.core.geometry import (
     homography_image_from_plane,
     looming_from_range_fn,
     range_along_ray_mm,
     rotation_about_axis,
     slant_at_ray_rad,
 )
-from looming.render import CameraEffects, render_plane
-from looming.textures import load_texture
+from looming.synthetic.render import CameraEffects, render_plane
+from looming.synthetic.textures import load_texture
 
 
 def _general_pose():

@@ -5,13 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from looming import Camera, LoomingEstimator, LoomingError, looming_eq13, plane_from_slant_tilt
-from looming.density import PaperDensityConfig, paper_density
-from looming.experiments import ApproachScene, run_approach
-from looming.image import extract_window
-from looming.render import render_plane
-from looming.slant import ellipse_fit_slant, paper_slant_from_directional
-from looming.textures import load_texture, make_blobs
+from looming import Camera, LoomingError, LoomingEstimator, looming_eq13, plane_from_slant_tilt
+from looming.core.image import extract_window
+from looming.evaluation import run_approach
+from looming.paper.density import PaperDensityConfig, paper_density
+from looming.paper.slant import ellipse_fit_slant, paper_slant_from_directional
+from looming.synthetic.render import render_plane
+from looming.synthetic.scenes import ApproachScene
+from looming.synthetic.textures import load_texture, make_blobs
 
 CAM = Camera(512, 512, 800.0)
 RANGES = np.arange(1000.0, 399.0, -40.0)
@@ -20,7 +21,7 @@ RANGES = np.arange(1000.0, 399.0, -40.0)
 def _densities(slant_deg):
     scene = ApproachScene("blobs", slant_deg=slant_deg, step_mm=40.0)
     est = LoomingEstimator(CAM, 200, method="paper")
-    return np.array([est.update(f.image, f.t_s, slant_rate_rad_s=0.0).density for f in scene.frames()])
+    return np.array([est.update(f.image, f.t_s, slant_rate_rad_s=0.0).extras["gamma_per_px"] for f in scene.frames()])
 
 
 @pytest.fixture(scope="module")
@@ -89,20 +90,26 @@ def test_paper_looming_is_unbiased_over_the_approach():
 
 def test_rotating_surface_uses_eq13_with_the_encoder_rate():
     """Each estimate is eq. (13) of the method's own densities and slants, with the encoder's rate."""
-    from looming.estimator import PaperMethod
+    from looming.paper import PaperMethod
 
     scene = ApproachScene("blobs", slant_deg=30.0, rotation_deg_per_step=-1.0, step_mm=60.0)
     m = PaperMethod(CAM, 200)
     rate = math.radians(-1.0)
-    prev = None
+    prev = first = None
     for f in scene.frames():
         e = m.update(f.image, f.t_s, CAM.principal_point, rate)
         if prev is not None:
             assert e.valid
-            want = looming_eq13(math.log(e.density) - math.log(prev.density), 1.0, e.slant_rad, slant_rate_rad_s=rate)
+            dln_gamma = math.log(e.extras["gamma_per_px"]) - math.log(prev.extras["gamma_per_px"])
+            want = looming_eq13(dln_gamma, 1.0, e.slant_rad, slant_rate_rad_s=rate)
             assert e.looming_per_s == pytest.approx(want, rel=1e-9)
             # the tan(theta) d(theta)/dt term is there: dropping it changes the value
-            assert e.looming_per_s != pytest.approx(-0.5 * (math.log(e.density) - math.log(prev.density)), rel=1e-6)
+            assert e.looming_per_s != pytest.approx(-0.5 * dln_gamma, rel=1e-6)
+            # the contract's density: the relative linear density sqrt(gamma / gamma_first)
+            assert e.density == pytest.approx(math.sqrt(e.extras["gamma_per_px"] / first.extras["gamma_per_px"]), rel=1e-12)
+        else:
+            first = e
+            assert e.density == 1.0
         prev = e
 
 

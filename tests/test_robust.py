@@ -14,24 +14,16 @@ import sys
 import cv2
 import numpy as np
 import pytest
-
-from looming import Camera, LoomingEstimator, LoomingError, relative_scale
-from looming.experiments.approach import run_approach
-from looming.experiments.scenes import ApproachScene
-from looming.geometry import plane_from_slant_tilt
-from looming.render import render_plane
-from looming.robust import (
-    RobustConfig,
-    RobustMethod,
-    _packed_from_half,
-    looming_from_log_range_ratios,
-    match_spectra,
-    spectral_slant,
-    window_spectrum,
-)
-from looming.textures import load_texture
-
 from conftest import brodatz_or_skip
+
+from looming import Camera, LoomingError, LoomingEstimator, relative_scale
+from looming.core.geometry import plane_from_slant_tilt
+from looming.core.kinematics import looming_from_log_range_ratios
+from looming.robust import RobustConfig, RobustMethod, match_spectra, spectral_slant, window_spectrum
+from looming.robust.grid import _packed_from_half
+from looming.synthetic.render import render_plane
+from looming.synthetic.scenes import ApproachScene
+from looming.synthetic.textures import load_texture
 
 CAM = Camera(512, 512, 800.0)
 C = CAM.principal_point
@@ -315,7 +307,7 @@ def test_core_imports_no_plotting_or_cli():
 def test_blurred_noisy_camera_with_known_blur():
     """A 1.5 px Gaussian defocus and 4/255 noise: with the blur declared, the band stops where the
     blur leaves a quarter of the power and the rest is whitened (seen: under 1 %)."""
-    from looming.render import CameraEffects
+    from looming.synthetic.render import CameraEffects
 
     scene = ApproachScene("gravel", end_mm=700.0, supersample=2, effects=CameraEffects(blur_sigma_px=1.5, noise_sigma=4 / 255))
     res = run((scene, list(scene.frames())), blur_sigma_px=1.5)
@@ -331,7 +323,7 @@ def test_density_scales_as_range():
 
 
 def _render_fronto(tex, R, spin_rad=0.0):
-    from looming.render import render_plane
+    from looming.synthetic.render import render_plane
 
     cam = Camera(512, 512, 800.0)
     return render_plane(cam, tex, plane_from_slant_tilt(R, 0.0, 0.0, spin_rad=spin_rad), roi=(116, 116, 396, 396))
@@ -341,7 +333,7 @@ def _render_fronto(tex, R, spin_rad=0.0):
 def test_large_steps_and_fast_roll(step_mm, roll_deg):
     """11-25 % expansion per frame, or a 5 degree roll per frame: the baseline shrinks to keep
     the spectra within reach (measured: 0.3 % and 2.5 % median on gravel and blobs in `looming bench`)."""
-    from looming.textures import load_texture
+    from looming.synthetic.textures import load_texture
 
     tex = load_texture("gravel")
     cam = Camera(512, 512, 800.0)

@@ -20,6 +20,7 @@ from looming.cli import main  # noqa: E402
 from looming.sim import Cylinder, PerceptionConfig, SimConfig, WorldConfig, generate_world, make_world, run_episode  # noqa: E402
 from looming.sim.controller import choose_heading, obstacle_from_sighting, segment_clearance_m  # noqa: E402
 from looming.sim.perception import textured_runs, true_sighting  # noqa: E402
+from looming.sim.runs import record_episode  # noqa: E402
 from looming.sim.vehicle import integrate_twist, quat_from_yaw, yaw_from_quat  # noqa: E402
 
 
@@ -114,7 +115,7 @@ def test_none_collides_with_the_cylinder_on_the_line():
 
 
 def test_oracle_passes_the_cylinder_with_clearance(tmp_path):
-    r = run_episode(SimConfig(world=SHORT.world, perception=PerceptionConfig(mode="oracle"), time_limit_s=25.0), world=BLOCKED, plot_path=tmp_path / "top.png")
+    r = record_episode(SimConfig(world=SHORT.world, perception=PerceptionConfig(mode="oracle"), time_limit_s=25.0), world=BLOCKED, plot_path=tmp_path / "top.png")
     assert r.reached_goal and not r.collided
     assert r.min_clearance_m > 0.1 and 1.0 < r.path_ratio < 1.5
     assert (tmp_path / "top.png").stat().st_size > 1000
@@ -123,7 +124,7 @@ def test_oracle_passes_the_cylinder_with_clearance(tmp_path):
 @needs_gl
 def test_measured_perception_passes_the_cylinder_from_the_images(tmp_path):
     cfg = SimConfig(world=SHORT.world, perception=PerceptionConfig(mode="measured"), time_limit_s=25.0)
-    r = run_episode(cfg, world=BLOCKED, video_path=tmp_path / "view.mp4")
+    r = record_episode(cfg, world=BLOCKED, video_path=tmp_path / "view.mp4")
     assert r.reached_goal and not r.collided, r.to_dict()
     assert r.min_clearance_m > 0.0 and r.n_fixations >= 3
     assert any(s["valid"] for s in r.sightings)

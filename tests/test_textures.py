@@ -1,10 +1,9 @@
 import numpy as np
 import pytest
+from conftest import brodatz_or_skip
 
 from looming import LoomingError
-from looming.textures import brodatz_names, load_texture, make_blobs
-
-from conftest import brodatz_or_skip
+from looming.synthetic.textures import brodatz_names, load_texture, make_blobs
 
 
 @pytest.mark.parametrize("name", ["brick", "grass", "gravel", "blobs", "dots"])

@@ -1,14 +1,27 @@
 """looming: visual looming (time to contact) from texture density around a fixated point.
 
-The core (geometry, density, slant, estimator, rendering) imports neither
-matplotlib nor typer; plots and the command line live in
-:mod:`looming.experiments` and :mod:`looming.cli`.
+The package is one folder per layer (``docs/architecture.md``):
+
+* :mod:`looming.core`: results, errors, camera geometry, frames, the method
+  registry and the streaming front end :class:`LoomingEstimator`;
+* :mod:`looming.paper`: the paper's method (Sobel, threshold, counts; eq. 13-17);
+* :mod:`looming.robust`: the multi-scale spectral method (the default);
+* :mod:`looming.baselines`: the methods people use instead;
+* :mod:`looming.synthetic`: textures, the exact renderer, scenes with ground truth;
+* :mod:`looming.video`: ordinary video (tracking, virtual fixation, writers);
+* :mod:`looming.evaluation`: experiments, suite, bench, reports, figures;
+* :mod:`looming.sim`: the closed loop in MuJoCo;
+* :mod:`looming.cli`: the command line.
+
+Importing ``looming`` loads neither matplotlib, typer nor MuJoCo.
 """
 
-from .estimator import LoomingEstimator, PaperMethod, looming_eq13
-from .geometry import Camera, CameraPose, Plane, plane_from_slant_tilt
-from .methods import available_methods, register_method
-from .types import LoomingError, LoomingEstimate, ScaleEstimate
+from .core.estimator import LoomingEstimator
+from .core.geometry import Camera, CameraPose, Plane, plane_from_slant_tilt
+from .core.methods import DEFAULT_METHOD, available_methods, register_method
+from .core.results import LoomingError, LoomingEstimate, ScaleEstimate, SlantEstimate
+from .paper.method import PaperMethod, looming_eq13
+from .robust.scale import relative_scale
 
 __version__ = "0.1.0"
 
@@ -20,17 +33,21 @@ __all__ = [
     "LoomingEstimator",
     "LoomingEstimate",
     "ScaleEstimate",
+    "SlantEstimate",
     "LoomingError",
     "PaperMethod",
     "looming_eq13",
+    "DEFAULT_METHOD",
     "available_methods",
     "register_method",
     "relative_scale",
+    "VideoLoomingEstimator",
 ]
 
 
-def relative_scale(*args, **kwargs):  # noqa: D401
-    """Linear magnification of the fixated patch from frame a to frame b (see :func:`looming.robust.relative_scale`)."""
-    from .robust import relative_scale as _rs
+def __getattr__(name: str):
+    if name == "VideoLoomingEstimator":  # the video layer, loaded when asked for
+        from .video.estimator import VideoLoomingEstimator
 
-    return _rs(*args, **kwargs)
+        return VideoLoomingEstimator
+    raise AttributeError(f"module 'looming' has no attribute {name!r}")

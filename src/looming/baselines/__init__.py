@@ -1,6 +1,6 @@
 """Baselines that measure looming from the change of scale between frames.
 
-Each is a streaming method for :mod:`looming.methods` (``method="horn"``,
+Each is a streaming method for :mod:`looming.core.methods` (``method="horn"``,
 ``"flow_divergence"``, ``"keypoint_scale"``, ``"ecc_affine"``) and a pure
 function of two patches that a test can call directly:
 

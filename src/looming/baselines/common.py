@@ -6,51 +6,35 @@ magnification ``s_k = ln m_k`` of the fixated patch from frame ``k-1`` to frame
 ``s_k`` into looming at the newest frame is the same step for all four, done
 here by :func:`looming_from_log_scale`.
 
-Choice of difference (the same for every baseline)
----------------------------------------------------
-Ground truth is the *instantaneous* looming ``L_k = -(dR/dt)/R`` at frame
-``k``.  The plain backward difference ``s_k / dt`` is the mean of ``L`` over the
-interval, i.e. its value near the middle: for the experiments' 20 mm steps it
-is ``ln(420/400) / (20/400) = 0.976`` of the truth at 400 mm (2.4 % low), and
-with every fifth frame (100 mm steps) 11 % low at 400 mm.  The default here,
-``scheme="constant_speed"``, is exact when the closing speed is constant (the
-assumption under which ``1 / L`` is a time to contact at all):
-
-.. math:: R_{k-1} = R_k + v\\,\\Delta t \\;\\Rightarrow\\;
-          e^{s_k} - 1 = \\frac{v\\,\\Delta t}{R_k} = L_k\\,\\Delta t,
-          \\qquad L_k = \\frac{e^{s_k} - 1}{\\Delta t}.
-
-It uses one step only, so it adds no noise, unlike the second-order backward
-difference ``(3 s_k - s_{k-1}) / (2 dt)`` (offered as
-``scheme="second_order"``; it multiplies the variance of independent step
-errors by 2.5 and is exact only to second order).  ``scheme="backward"`` is
-``s_k / dt``.  ``log_scale_step`` in the estimate is always the raw ``s_k``,
-whatever the scheme.
+The difference is the constant-speed step of :mod:`looming.core.kinematics`
+(``scheme="constant_speed"``, exact at constant closing speed), or the
+``backward`` / ``second_order`` differences when asked for; options are
+checked by :func:`looming.core.options.config_from_options`.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from ..geometry import Camera
-from ..image import extract_window
-from ..types import LoomingError, LoomingEstimate
+from ..core.geometry import Camera
+from ..core.image import extract_window
+from ..core.kinematics import SCHEMES, looming_from_log_scale
+from ..core.options import config_from_options
+from ..core.results import LoomingError, LoomingEstimate
 
 __all__ = [
     "SCHEMES",
     "ScaleStep",
     "looming_from_log_scale",
-    "config_from_options",
+    "scale_step_config",
     "ScaleStepMethod",
     "central_window",
     "pyramid",
 ]
-
-SCHEMES = ("constant_speed", "second_order", "backward")
 
 
 @dataclass(frozen=True)
@@ -86,62 +70,9 @@ class ScaleStep:
         return ScaleStep(math.nan, valid=False, reason=reason, confidence=0.0, extras=dict(extras))
 
 
-def looming_from_log_scale(
-    log_scale: float, dt_s: float, scheme: str = "constant_speed", prev_log_scale: float | None = None, prev_dt_s: float | None = None
-) -> float:
-    """Looming at the newer frame from the log magnification over the last step.
-
-    .. math::
-        L_k = \\frac{e^{s_k} - 1}{\\Delta t} \\;(\\text{constant\\_speed}), \\quad
-        \\frac{s_k}{\\Delta t} \\;(\\text{backward}), \\quad
-        \\frac{3 s_k - s_{k-1}}{2 \\Delta t} \\;(\\text{second\\_order})
-
-    ``s = ln(R_{k-1}/R_k)`` is the increment of ``-ln R`` over the step; looming
-    is ``L = -d(ln R)/dt`` (eq. 1 of the paper).  The second-order form needs the
-    previous step with the same ``dt``; without it (first pair, or unequal
-    intervals) it falls back to ``backward``.
-
-    Parameters
-    ----------
-    log_scale : float
-        ``s_k = ln m_k`` (dimensionless).
-    dt_s : float
-        Interval between the two frames in seconds (> 0).
-    scheme : {"constant_speed", "second_order", "backward"}
-    prev_log_scale, prev_dt_s : float, optional
-        The previous step, for ``second_order``.
-
-    Returns
-    -------
-    float
-        Looming in 1/s.
-    """
-    if not dt_s > 0:
-        raise LoomingError(f"dt_s must be positive, got {dt_s!r}")
-    if scheme == "constant_speed":
-        return math.expm1(log_scale) / dt_s
-    if scheme == "backward":
-        return log_scale / dt_s
-    if scheme == "second_order":
-        if prev_log_scale is None or prev_dt_s is None or not math.isfinite(prev_log_scale) or abs(prev_dt_s - dt_s) > 1e-9 * dt_s:
-            return log_scale / dt_s
-        return (3.0 * log_scale - prev_log_scale) / (2.0 * dt_s)
-    raise LoomingError(f"scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
-
-
-def config_from_options(config_cls: type, method: str, config: Any = None, options: dict[str, Any] | None = None) -> Any:
-    """Build a frozen config from keyword options, with a one-line error naming the bad option."""
-    if config is not None:
-        if options:
-            raise LoomingError(f"method {method!r}: give either config= or options, not both")
-        if not isinstance(config, config_cls):
-            raise LoomingError(f"method {method!r}: config must be a {config_cls.__name__}, got {type(config).__name__}")
-        return config
-    names = {f.name for f in fields(config_cls)}
-    unknown = sorted(set(options or {}) - names)
-    if unknown:
-        raise LoomingError(f"unknown option {unknown[0]!r} for method {method!r}; known: {', '.join(sorted(names))}")
-    cfg = config_cls(**(options or {}))
+def scale_step_config(config_cls: type, method: str, config: Any = None, options: dict[str, Any] | None = None) -> Any:
+    """:func:`looming.core.options.config_from_options`, and the ``scheme`` checked."""
+    cfg = config_from_options(config_cls, method, config, options)
     scheme = getattr(cfg, "scheme", "constant_speed")
     if scheme not in SCHEMES:
         raise LoomingError(f"method {method!r}: scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
@@ -155,7 +86,7 @@ def central_window(patch: np.ndarray, window_px: int) -> np.ndarray:
 
 
 class ScaleStepMethod:
-    """Streaming shell shared by the baselines (see :mod:`looming.methods`).
+    """Streaming shell shared by the baselines (see :mod:`looming.core.methods`).
 
     A subclass sets ``name`` and ``config_cls`` (a frozen dataclass with at least
     ``margin_px`` and ``scheme``) and implements :meth:`prepare` (frame ->
@@ -172,7 +103,7 @@ class ScaleStepMethod:
     def __init__(self, camera: Camera, window_px: int, config: Any = None, **options: Any) -> None:
         self.camera = camera
         self.window_px = int(window_px)
-        self.config = config_from_options(self.config_cls, self.name, config, options)
+        self.config = scale_step_config(self.config_cls, self.name, config, options)
         self.reset()
 
     def reset(self) -> None:
@@ -210,8 +141,8 @@ class ScaleStepMethod:
         self._prev_step = (step.log_scale, dt)
         return LoomingEstimate(
             t_s=t_s, looming_per_s=float(L), slant_rad=step.slant_rad, tilt_rad=step.tilt_rad, valid=True,
-            confidence=float(np.clip(step.confidence, 0.0, 1.0)), log_scale_step=float(step.log_scale),
-            method=self.name, extras=step.extras,
+            confidence=float(np.clip(step.confidence, 0.0, 1.0)), method=self.name,
+            extras={**step.extras, "log_scale_measured": float(step.log_scale)},
         )
 
 

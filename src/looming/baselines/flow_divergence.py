@@ -183,7 +183,7 @@ class FlowDivergenceMethod(ScaleStepMethod):
     def __init__(self, camera, window_px, config=None, **options):  # noqa: ANN001
         super().__init__(camera, window_px, config, **options)
         if self.config.preset not in _PRESETS:
-            from ..types import LoomingError
+            from ..core.results import LoomingError
 
             raise LoomingError(f"preset must be one of {', '.join(_PRESETS)}, got {self.config.preset!r}")
         self._dis = cv2.DISOpticalFlow_create(_PRESETS[self.config.preset])

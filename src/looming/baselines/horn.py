@@ -286,7 +286,7 @@ class HornMethod(ScaleStepMethod):
     def __init__(self, camera, window_px, config=None, **options):  # noqa: ANN001
         super().__init__(camera, window_px, config, **options)
         if self.config.model not in MODELS:
-            from ..types import LoomingError
+            from ..core.results import LoomingError
 
             raise LoomingError(f"method 'horn': model must be one of {', '.join(MODELS)}, got {self.config.model!r}")
         if self.config.focal_px is None:

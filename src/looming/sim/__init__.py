@@ -22,7 +22,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from .config import CameraConfig, ControllerConfig, HeadConfig, PERCEPTION_MODES, PerceptionConfig, SimConfig, VehicleConfig
+from .config import (
+    PERCEPTION_MODES,
+    CameraConfig,
+    ControllerConfig,
+    HeadConfig,
+    PerceptionConfig,
+    SimConfig,
+    VehicleConfig,
+)
 from .episode import ClosedLoop, EpisodeResult, run_episode, summarize_episodes
 from .world import Cylinder, World, WorldConfig, generate_world, make_world
 

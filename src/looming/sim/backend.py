@@ -9,7 +9,7 @@ from __future__ import annotations
 import os
 from typing import Any
 
-from ..types import LoomingError
+from ..core.results import LoomingError
 
 __all__ = ["load_mujoco", "make_renderer", "DEBIAN_PACKAGES", "BackendError"]
 

@@ -11,7 +11,7 @@ import math
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from ..types import LoomingError
+from ..core.results import LoomingError
 from .world import WorldConfig
 
 __all__ = [

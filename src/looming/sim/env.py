@@ -33,7 +33,7 @@ try:
     import gymnasium as gym
     from gymnasium import spaces
 except ImportError as exc:  # pragma: no cover - gymnasium is in the 'sim' extra
-    from ..types import LoomingError
+    from ..core.results import LoomingError
 
     raise LoomingError(f"the environment needs gymnasium: pip install 'looming[sim]' ({exc})") from None
 
@@ -194,8 +194,9 @@ class LoomingAvoidanceEnv(gym.Env):
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array" or self.loop is None:
             return None
-        from .plots import annotate_frame
         import cv2
+
+        from .plots import annotate_frame
 
         rgb = self._rgb if self._rgb is not None else self.loop.sim.render()
         return cv2.cvtColor(annotate_frame(rgb, self.loop), cv2.COLOR_BGR2RGB)

@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any, Callable
 
 import numpy as np
@@ -272,38 +271,23 @@ def run_episode(
     config: SimConfig = SimConfig(),
     seed: int | None = None,
     world: World | None = None,
-    video_path: str | Path | None = None,
-    plot_path: str | Path | None = None,
+    frame_hook: Callable[["ClosedLoop", np.ndarray], None] | None = None,
 ) -> EpisodeResult:
     """Run one episode with the paper's controller until the goal, a collision or the time limit.
 
-    ``video_path`` writes the camera view with the window and looming drawn on
-    it (the paper's fig. 16); ``plot_path`` the top view (fig. 17).
+    ``frame_hook(loop, rgb)`` sees every rendered camera image (the runner,
+    :func:`looming.sim.runs.record_episode`, writes the video and the top view).
     """
-    writer = None
-    hook = None
-    if video_path is not None:
-        from .plots import VideoWriter
-
-        writer = VideoWriter(video_path, config.camera.width_px, config.camera.height_px, fps=1.0 / config.dt_s)
-        hook = writer.hook
-    loop = ClosedLoop(config, world=world, seed=seed, frame_hook=hook)
+    loop = ClosedLoop(config, world=world, seed=seed, frame_hook=frame_hook)
     n_max = int(math.ceil(config.time_limit_s / config.dt_s))
     t0 = time.perf_counter()
     try:
         while loop.steps < n_max and not loop.done:
             loop.step()
         wall = time.perf_counter() - t0
-        res = loop.result(wall)
+        return loop.result(wall)
     finally:
         loop.close()
-        if writer is not None:
-            writer.close()
-    if plot_path is not None:
-        from .plots import plot_topview
-
-        plot_topview([res], plot_path)
-    return res
 
 
 def summarize_episodes(results: list[EpisodeResult]) -> dict[str, Any]:

@@ -27,12 +27,12 @@ from typing import Any
 
 import numpy as np
 
-from ..density import sobel_magnitude
-from ..estimator import LoomingEstimator
-from ..geometry import Camera
-from ..image import to_gray_float
-from ..types import LoomingEstimate
-from ..methods import available_methods
+from ..core.estimator import LoomingEstimator
+from ..core.geometry import Camera
+from ..core.image import to_gray_float
+from ..core.methods import DEFAULT_METHOD, available_methods
+from ..core.results import LoomingEstimate
+from ..paper.density import sobel_magnitude
 from .config import CameraConfig, HeadConfig, PerceptionConfig
 
 __all__ = [
@@ -50,8 +50,8 @@ __all__ = [
 
 
 def default_method() -> str:
-    """``"robust"`` when that method is available, else the paper's."""
-    return "robust" if "robust" in available_methods() else "paper"
+    """The default method (``"robust"``) when it is available, else the paper's."""
+    return DEFAULT_METHOD if DEFAULT_METHOD in available_methods() else "paper"
 
 
 @dataclass(frozen=True)

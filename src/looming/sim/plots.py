@@ -1,21 +1,22 @@
 """Pictures of episodes: the top view (the paper's fig. 17) and the camera-view video (fig. 16).
 
-matplotlib and the video writer are imported here only.
+matplotlib and the video writer are imported here only, and this module is
+imported only by the runner (:mod:`looming.sim.runs`): the loop itself writes
+nothing.  ``results`` are :class:`~looming.sim.episode.EpisodeResult` values
+and ``loop`` a :class:`~looming.sim.episode.ClosedLoop` (duck-typed, so that
+the two modules do not import each other).
 """
 
 from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 
-from ..io import atomic_path, ensure_dir
-from ..types import LoomingError
-
-if TYPE_CHECKING:  # pragma: no cover
-    from .episode import ClosedLoop, EpisodeResult
+from ..core.io import atomic_path, ensure_dir
+from ..core.results import LoomingError
 
 __all__ = ["plot_topview", "annotate_frame", "VideoWriter", "save_frame_grid"]
 
@@ -23,7 +24,7 @@ _MODE_COLORS = {"none": "0.45", "oracle": "tab:blue", "measured": "tab:orange"}
 _OUTCOME_STYLE = {"goal": "-", "collision": "-", "timeout": ":"}
 
 
-def plot_topview(results: Sequence["EpisodeResult"], path: str | Path, title: str | None = None) -> Path:
+def plot_topview(results: Sequence[Any], path: str | Path, title: str | None = None) -> Path:
     """Top view of one or more episodes of the same world: cylinders (at the start,
     and where moving ones ended), start, goal region, the vehicle's path and the
     places where the camera fixated obstacles."""
@@ -78,7 +79,7 @@ def plot_topview(results: Sequence["EpisodeResult"], path: str | Path, title: st
     return target
 
 
-def annotate_frame(rgb: np.ndarray, loop: "ClosedLoop") -> np.ndarray:
+def annotate_frame(rgb: np.ndarray, loop: Any) -> np.ndarray:
     """The camera image (BGR, for OpenCV) with the measuring window, the head's mode,
     the looming measured at the window and the threat ranking drawn on it."""
     import cv2
@@ -118,7 +119,7 @@ class VideoWriter:
             raise LoomingError(f"cannot write a video to {self.path} (OpenCV has no mp4v encoder for it)")
         self.frames = 0
 
-    def hook(self, loop: "ClosedLoop", rgb: np.ndarray) -> None:
+    def hook(self, loop: Any, rgb: np.ndarray) -> None:
         self._writer.write(annotate_frame(rgb, loop))
         self.frames += 1
 

@@ -10,12 +10,12 @@ import re
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
-from ..io import ensure_dir
-from ..types import LoomingError
+from ..core.io import ensure_dir
+from ..core.results import LoomingError
 from .config import PerceptionConfig, SimConfig
 from .episode import EpisodeResult, run_episode, summarize_episodes
 
-__all__ = ["parse_obstacles", "episode_configs", "run_episodes", "run_demo_episode", "make_figures"]
+__all__ = ["parse_obstacles", "episode_configs", "run_episodes", "record_episode", "run_demo_episode", "make_figures"]
 
 
 def parse_obstacles(spec: str | int) -> tuple[int, int]:
@@ -63,6 +63,30 @@ def run_episodes(
     return results, summarize_episodes(results)
 
 
+def record_episode(
+    config: SimConfig,
+    seed: int | None = None,
+    world: Any = None,
+    video_path: str | Path | None = None,
+    plot_path: str | Path | None = None,
+) -> EpisodeResult:
+    """:func:`run_episode`, writing the camera view with the window and looming drawn on it
+    (``video_path``, the paper's fig. 16) and the top view (``plot_path``, fig. 17)."""
+    from .plots import VideoWriter, plot_topview
+
+    writer = None
+    if video_path is not None:
+        writer = VideoWriter(video_path, config.camera.width_px, config.camera.height_px, fps=1.0 / config.dt_s)
+    try:
+        res = run_episode(config, seed=seed, world=world, frame_hook=writer.hook if writer is not None else None)
+    finally:
+        if writer is not None:
+            writer.close()
+    if plot_path is not None:
+        plot_topview([res], plot_path)
+    return res
+
+
 def run_demo_episode(out_dir: str | Path, seed: int = 3, n_obstacles: int = 5, method: str | None = None) -> dict[str, Any]:
     """One short seeded episode with measured perception; writes ``sim_topview.png``
     into ``out_dir`` and returns its metrics (with ``"plot"``: the PNG's path).
@@ -73,7 +97,7 @@ def run_demo_episode(out_dir: str | Path, seed: int = 3, n_obstacles: int = 5, m
     cfg = SimConfig(perception=PerceptionConfig(mode="measured", method=method))
     cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, n_obstacles=n_obstacles))
     plot = out / "sim_topview.png"
-    r = run_episode(cfg, seed=seed, plot_path=plot)
+    r = record_episode(cfg, seed=seed, plot_path=plot)
     d = r.to_dict()
     d["plot"] = str(plot)
     return d

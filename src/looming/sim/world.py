@@ -18,8 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ..textures import make_blobs
-from ..types import LoomingError
+from ..core.results import LoomingError
+from ..synthetic.textures import make_blobs
 
 __all__ = ["WorldConfig", "Cylinder", "World", "generate_world", "make_world", "cylinder_texture", "world_mjcf", "TEXTURE_TILE_PX"]
 

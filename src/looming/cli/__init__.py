@@ -1,0 +1,71 @@
+"""Command line: ``looming demo | experiment | estimate | simulate | bench``.
+
+Thin by design: it parses, calls the library, writes results.  Known errors
+(:class:`looming.LoomingError`, bad files) are printed as one line on stderr
+with exit code 2, never a traceback.
+
+One module per command (``looming.cli.<command>``), each with a
+``register(app)`` function and no logic beyond argument handling; what they
+share (lists, method specs, progress bars) is in :mod:`looming.cli.common`.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from typing import Sequence
+
+import typer
+
+from ..core.results import LoomingError
+
+app = typer.Typer(
+    name="looming",
+    help="Visual looming (1/time-to-contact) from texture density around a fixated point.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+_COMMANDS = ("experiment", "demo", "bench", "simulate", "estimate")
+for _mod in _COMMANDS:
+    importlib.import_module(f"{__name__}.{_mod}").register(app)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI with ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
+
+    Every :class:`LoomingError`, ``ValueError`` and ``OSError`` escaping a command
+    becomes one line on stderr and exit code 2.
+    """
+    args = list(sys.argv[1:] if argv is None else argv)
+    try:
+        # with standalone_mode=False, typer returns the code of a typer.Exit raised in a command
+        rv = app(args=args, standalone_mode=False)
+        if isinstance(rv, int):
+            return rv
+    except typer.Exit as exc:
+        return int(exc.exit_code or 0)
+    except SystemExit as exc:  # click's own exits
+        return int(exc.code or 0) if not isinstance(exc.code, str) else 2
+    except (LoomingError, ValueError, OSError) as exc:
+        typer.echo(f"error: {exc}", err=True)
+        return 2
+    except KeyboardInterrupt:
+        typer.echo("interrupted", err=True)
+        return 130
+    except typer.Abort:  # Ctrl-C inside a prompt or a command, as click reports it
+        typer.echo("interrupted", err=True)
+        return 130
+    except Exception as exc:  # usage errors (bad option, missing argument) and the like
+        show = getattr(exc, "show", None)
+        if callable(show) and hasattr(exc, "exit_code"):
+            show()
+            return int(exc.exit_code)
+        raise
+    return 0
+
+
+def entry() -> None:
+    """Console-script entry point."""
+    sys.exit(main())

@@ -1,0 +1,96 @@
+"""``looming bench``: every method on the same rendered frames, under six conditions."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from ..core.results import LoomingError
+from .common import float_list, split_list
+
+__all__ = ["register"]
+
+
+def bench(
+    quick: bool = typer.Option(False, "--quick", help="Fewer textures, slants and frames (a few minutes)."),
+    json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout instead of a table."),
+    out: Optional[Path] = typer.Option(None, "--out", help="Write bench.json, bench.md and bench.png into this folder."),
+    methods: Optional[str] = typer.Option(None, "--methods", help="Comma-separated methods, each optionally with options: horn:model=planar_roll (default: every available one)."),
+    conditions: Optional[str] = typer.Option(None, "--conditions", help="Comma-separated subset of standard,large_steps,noise_blur,roll,dynamic_texture,low_contrast."),
+    textures: Optional[str] = typer.Option(None, "--textures", help="Comma-separated textures (default gravel,blobs,D66)."),
+    slants: Optional[str] = typer.Option(None, "--slants", help="Comma-separated slants in degrees (default 0,30,45)."),
+    end_mm: Optional[float] = typer.Option(None, "--end-mm", help="Nearest range of the approach in mm (default 400)."),
+    redraw_fraction: Optional[float] = typer.Option(None, "--redraw-fraction", help="Share of the discs redrawn every frame in dynamic_texture (default 0.3)."),
+    threads: int = typer.Option(1, "--threads", min=1, help="OpenCV threads while timing (default 1: per-frame cost on one core)."),
+    no_plot: bool = typer.Option(False, "--no-plot", help="With --out, skip the PNG."),
+    quiet: bool = typer.Option(False, "--quiet", help="No progress lines on stderr."),
+) -> None:
+    """Run every method on the same rendered approaches under every condition and compare error, validity and cost."""
+    from ..evaluation import bench as b
+
+    base = b.quick_config() if quick else b.BenchConfig()
+    slant_list = float_list(slants, "--slants")
+    if slant_list is not None and any(not 0 <= s <= 80 for s in slant_list):
+        raise LoomingError(f"--slants must lie in 0..80 degrees, got {slants}")
+    if end_mm is not None and not (0 < end_mm < base.start_mm):
+        raise LoomingError(f"--end-mm must be between 0 and {base.start_mm:g}, got {end_mm:g}")
+    cfg = b.with_overrides(
+        base, methods=_tuple(methods, "--methods"), conditions=_tuple(conditions, "--conditions"), textures=_tuple(textures, "--textures"),
+        slants_deg=tuple(slant_list) if slant_list is not None else None, end_mm=end_mm, redraw_fraction=redraw_fraction,
+    )
+    cfg.method_names()  # fail early on an unknown method
+    import cv2
+
+    progress = None if quiet else (lambda msg: typer.echo(msg, err=True))
+    threads_before = cv2.getNumThreads()
+    cv2.setNumThreads(int(threads))
+    try:
+        result = b.run_bench(cfg, progress=progress)
+    finally:
+        cv2.setNumThreads(threads_before)
+    if out is not None:
+        b.write_outputs(result, out, plot=not no_plot)
+    if json_out:
+        typer.echo(json.dumps({"rows": [r.to_dict() for r in result.rows], "skipped": result.skipped, "machine": result.machine}, indent=1))
+        return
+    _print_table(result)
+    if out is not None and not quiet:
+        typer.echo(f"wrote {out / 'bench.json'}", err=True)
+
+
+def _print_table(result) -> None:  # noqa: ANN001
+    from rich.console import Console
+    from rich.table import Table
+
+    from ..evaluation.reports import format_percent, format_value
+
+    t = Table(title="looming bench (200 x 200 window, f = 800 px)", caption="median relative looming error; MiD = |ln m_est - ln m_true| x 1e4")
+    for col, just in (("condition", "left"), ("method", "left"), ("rel err %", "right"), ("MiD", "right"), ("valid %", "right"), ("ms/frame", "right")):
+        t.add_column(col, justify=just, no_wrap=True)  # type: ignore[arg-type]
+    last = None
+    for r in result.rows:
+        if last is not None and r.condition != last:
+            t.add_section()
+        last = r.condition
+        t.add_row(
+            r.condition, r.method,
+            format_percent(r.median_rel_err),
+            format_value(r.mid_err_1e4),
+            format_percent(r.valid_fraction, 0),
+            format_value(r.ms_per_frame, digits=1),
+        )
+    Console().print(t)
+    for s in result.skipped:
+        typer.echo(f"skipped {s}", err=True)
+
+
+def _tuple(value: str | None, what: str) -> tuple[str, ...] | None:
+    return tuple(split_list(value, what)) if value is not None else None
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``looming bench`` to ``app``."""
+    app.command("bench")(bench)

@@ -1,0 +1,12 @@
+"""The foundations every layer stands on, importing nothing of the others.
+
+* :mod:`.results`: :class:`LoomingEstimate`, :class:`ScaleEstimate`,
+  :class:`SlantEstimate`, :class:`LoomingError`, JSON-safe values;
+* :mod:`.validate`: one check per kind of argument;
+* :mod:`.options`: method options to a frozen config;
+* :mod:`.geometry`: pinhole camera, poses, planes, ground-truth range and looming;
+* :mod:`.image`: frames to grey, windows;
+* :mod:`.kinematics`: looming from log range ratios (the constant-speed step);
+* :mod:`.methods`: the registry of methods; :mod:`.estimator`: the front end;
+* :mod:`.io`: atomic output files.
+"""

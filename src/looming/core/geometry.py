@@ -1,0 +1,290 @@
+"""Pinhole camera, camera poses, textured planes, ground-truth range and looming.
+
+Conventions
+-----------
+* Image coordinates follow OpenCV: ``x`` to the right, ``y`` down, pixel
+  centres at integer coordinates.  The default principal point is the image
+  centre ``((width - 1) / 2, (height - 1) / 2)``.
+* The camera frame has ``z`` along the optical axis (forward), ``x`` right and
+  ``y`` down.  A :class:`CameraPose` maps world points into this frame:
+  ``X_cam = R_cam_from_world @ (X_world - center_world)``.
+* Lengths are millimetres, angles radians, times seconds.
+* A :class:`Plane` is given by an origin and two orthonormal in-plane axes
+  ``u_axis`` and ``v_axis`` (world frame); texture coordinates ``(s, t)`` in
+  millimetres name the world point ``origin + s u + t v``.
+
+Slant ``theta`` is the angle between the surface normal and the line of sight;
+tilt ``tau`` is the image direction (from +x towards +y) along which the
+surface recedes, i.e. the direction of the depth gradient.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+
+from .results import LoomingError
+from .validate import check_int, check_real
+
+__all__ = [
+    "Camera",
+    "CameraPose",
+    "Plane",
+    "plane_from_slant_tilt",
+    "homography_image_from_plane",
+    "range_along_ray_mm",
+    "slant_at_ray_rad",
+    "looming_from_range_fn",
+    "rotation_about_axis",
+    "rotation_fixating",
+]
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Pinhole camera.
+
+    Parameters
+    ----------
+    width, height : int
+        Image size in pixels (>= 8).
+    focal_px : float
+        Focal length in pixels (> 0); the same for both axes.
+    cx, cy : float, optional
+        Principal point in pixels; the image centre when omitted.
+    """
+
+    width: int
+    height: int
+    focal_px: float
+    cx: float | None = None
+    cy: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("width", "height"):
+            object.__setattr__(self, name, check_int(f"camera {name}", getattr(self, name), 8, 1_000_000))
+        object.__setattr__(self, "focal_px", check_real("camera focal_px", self.focal_px, 0.0, 1e9, lo_open=True))
+        object.__setattr__(self, "cx", (self.width - 1) / 2.0 if self.cx is None else check_real("camera cx", self.cx))
+        object.__setattr__(self, "cy", (self.height - 1) / 2.0 if self.cy is None else check_real("camera cy", self.cy))
+
+    @property
+    def K(self) -> np.ndarray:
+        """3 x 3 intrinsic matrix."""
+        return np.array(
+            [[self.focal_px, 0.0, self.cx], [0.0, self.focal_px, self.cy], [0.0, 0.0, 1.0]]
+        )
+
+    @property
+    def principal_point(self) -> tuple[float, float]:
+        return (float(self.cx), float(self.cy))
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        """``(height, width)``, the NumPy shape of a grey frame."""
+        return (self.height, self.width)
+
+    def project(self, points_cam: np.ndarray) -> np.ndarray:
+        """Project (N, 3) camera-frame points (z > 0) to (N, 2) pixels."""
+        p = np.asarray(points_cam, dtype=float).reshape(-1, 3)
+        z = p[:, 2]
+        return np.stack([self.focal_px * p[:, 0] / z + self.cx, self.focal_px * p[:, 1] / z + self.cy], axis=1)
+
+    def ray_cam(self, xy: tuple[float, float] | np.ndarray) -> np.ndarray:
+        """Unit ray (3,) in the camera frame through pixel ``xy``."""
+        x, y = float(xy[0]), float(xy[1])
+        d = np.array([(x - self.cx) / self.focal_px, (y - self.cy) / self.focal_px, 1.0])
+        return d / np.linalg.norm(d)
+
+    def contains(self, xy: tuple[float, float]) -> bool:
+        x, y = float(xy[0]), float(xy[1])
+        return bool(np.isfinite(x) and np.isfinite(y) and -0.5 <= x <= self.width - 0.5 and -0.5 <= y <= self.height - 0.5)
+
+    @staticmethod
+    def from_hfov(width: int, height: int, hfov_deg: float) -> "Camera":
+        """Camera whose horizontal field of view is ``hfov_deg`` degrees."""
+        hfov_deg = check_real("hfov_deg", hfov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
+        f = (width / 2.0) / np.tan(np.radians(hfov_deg) / 2.0)
+        return Camera(width=width, height=height, focal_px=float(f))
+
+
+def rotation_about_axis(axis: np.ndarray | tuple[float, float, float], angle_rad: float) -> np.ndarray:
+    """Rotation matrix (Rodrigues) about a unit ``axis`` by ``angle_rad``."""
+    a = np.asarray(axis, dtype=float)
+    a = a / np.linalg.norm(a)
+    k = np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+    return np.eye(3) + np.sin(angle_rad) * k + (1.0 - np.cos(angle_rad)) * (k @ k)
+
+
+@dataclass(frozen=True)
+class CameraPose:
+    """Pose of the camera: ``X_cam = R_cam_from_world @ (X_world - center_world)``."""
+
+    R_cam_from_world: np.ndarray = field(default_factory=lambda: np.eye(3))
+    center_world: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        R = np.asarray(self.R_cam_from_world, dtype=float)
+        c = np.asarray(self.center_world, dtype=float).reshape(3)
+        if R.shape != (3, 3) or not np.allclose(R @ R.T, np.eye(3), atol=1e-9):
+            raise LoomingError("R_cam_from_world must be a 3 x 3 rotation matrix")
+        object.__setattr__(self, "R_cam_from_world", R)
+        object.__setattr__(self, "center_world", c)
+
+    def cam_from_world(self, points_world: np.ndarray) -> np.ndarray:
+        p = np.asarray(points_world, dtype=float).reshape(-1, 3)
+        return (p - self.center_world) @ self.R_cam_from_world.T
+
+    @property
+    def rvec_tvec(self) -> tuple[np.ndarray, np.ndarray]:
+        """OpenCV ``rvec, tvec`` (for ``cv2.projectPoints``)."""
+        import cv2
+
+        rvec, _ = cv2.Rodrigues(self.R_cam_from_world)
+        tvec = -self.R_cam_from_world @ self.center_world
+        return rvec.reshape(3), tvec.reshape(3)
+
+
+@dataclass(frozen=True)
+class Plane:
+    """A plane in the world: ``origin + s u_axis + t v_axis`` with ``(s, t)`` in mm."""
+
+    origin: np.ndarray
+    u_axis: np.ndarray
+    v_axis: np.ndarray
+
+    def __post_init__(self) -> None:
+        o = np.asarray(self.origin, dtype=float).reshape(3)
+        u = np.asarray(self.u_axis, dtype=float).reshape(3)
+        v = np.asarray(self.v_axis, dtype=float).reshape(3)
+        if abs(np.linalg.norm(u) - 1) > 1e-9 or abs(np.linalg.norm(v) - 1) > 1e-9 or abs(u @ v) > 1e-9:
+            raise LoomingError("plane axes must be orthonormal")
+        object.__setattr__(self, "origin", o)
+        object.__setattr__(self, "u_axis", u)
+        object.__setattr__(self, "v_axis", v)
+
+    @property
+    def normal(self) -> np.ndarray:
+        """Unit normal ``u x v``."""
+        return np.cross(self.u_axis, self.v_axis)
+
+    def point(self, s_mm: np.ndarray, t_mm: np.ndarray) -> np.ndarray:
+        s = np.asarray(s_mm, dtype=float)[..., None]
+        t = np.asarray(t_mm, dtype=float)[..., None]
+        return self.origin + s * self.u_axis + t * self.v_axis
+
+    def transformed(self, R: np.ndarray, about_world: np.ndarray | None = None) -> "Plane":
+        """The plane rotated by ``R`` about the point ``about_world`` (its origin by default)."""
+        c = self.origin if about_world is None else np.asarray(about_world, dtype=float)
+        return Plane(origin=R @ (self.origin - c) + c, u_axis=R @ self.u_axis, v_axis=R @ self.v_axis)
+
+
+def plane_from_slant_tilt(
+    range_mm: float, slant_rad: float = 0.0, tilt_rad: float = 0.0, spin_rad: float = 0.0
+) -> Plane:
+    """Plane through the point ``(0, 0, range_mm)`` on the optical axis of a camera at the origin.
+
+    The unit normal (pointing away from the camera) is
+    ``n = (-sin(theta) cos(tau), -sin(theta) sin(tau), cos(theta))``, so that the
+    surface recedes (depth grows) along the image direction ``tau``; the
+    texture's ``u`` axis lies along the tilt direction in the plane
+    (``u = (cos(theta) cos(tau), cos(theta) sin(tau), sin(theta))``), ``v``
+    across it, both turned by ``spin_rad`` about the normal.
+
+    Parameters
+    ----------
+    range_mm : float
+        Range from the pinhole to the fixated point (> 0).
+    slant_rad : float
+        Slant in ``[0, pi/2)``.
+    tilt_rad : float
+        Tilt direction in the image.
+    spin_rad : float
+        Rotation of the texture about the surface normal.
+    """
+    range_mm = check_real("range_mm", range_mm, 0.0, lo_open=True)
+    slant_rad = check_real("slant_rad", slant_rad, 0.0, np.pi / 2, hi_open=True)
+    tilt_rad = check_real("tilt_rad", tilt_rad)
+    spin_rad = check_real("spin_rad", spin_rad)
+    st, ct = np.sin(slant_rad), np.cos(slant_rad)
+    sa, ca = np.sin(tilt_rad), np.cos(tilt_rad)
+    u = np.array([ct * ca, ct * sa, st])
+    v = np.array([-sa, ca, 0.0])
+    n = np.array([-st * ca, -st * sa, ct])
+    if spin_rad:
+        R = rotation_about_axis(n, spin_rad)
+        u, v = R @ u, R @ v
+    return Plane(origin=np.array([0.0, 0.0, float(range_mm)]), u_axis=u, v_axis=v)
+
+
+def homography_image_from_plane(camera: Camera, plane: Plane, pose: CameraPose | None = None) -> np.ndarray:
+    """3 x 3 homography from texture coordinates ``(s, t, 1)`` in mm to pixels.
+
+    .. math:: H = K \\, [R u, \\; R v, \\; R (o - c)]
+    """
+    pose = pose or CameraPose()
+    R, c = pose.R_cam_from_world, pose.center_world
+    M = np.stack([R @ plane.u_axis, R @ plane.v_axis, R @ (plane.origin - c)], axis=1)
+    H = camera.K @ M
+    return H / H[2, 2] if abs(H[2, 2]) > 1e-12 else H
+
+
+def _ray_world(camera: Camera, pose: CameraPose, xy: tuple[float, float]) -> np.ndarray:
+    return pose.R_cam_from_world.T @ camera.ray_cam(xy)
+
+
+def range_along_ray_mm(
+    camera: Camera, plane: Plane, pose: CameraPose | None = None, xy: tuple[float, float] | None = None
+) -> float:
+    """Range from the pinhole to the plane along the ray through pixel ``xy`` (principal point by default).
+
+    Returns ``inf`` when the ray does not meet the plane in front of the camera.
+    """
+    pose = pose or CameraPose()
+    xy = camera.principal_point if xy is None else xy
+    d = _ray_world(camera, pose, xy)
+    n = plane.normal
+    denom = float(n @ d)
+    if abs(denom) < 1e-12:
+        return float("inf")
+    lam = float(n @ (plane.origin - pose.center_world)) / denom
+    return lam if lam > 0 else float("inf")
+
+
+def slant_at_ray_rad(
+    camera: Camera, plane: Plane, pose: CameraPose | None = None, xy: tuple[float, float] | None = None
+) -> float:
+    """Angle between the plane normal and the ray through ``xy`` (principal point by default)."""
+    pose = pose or CameraPose()
+    xy = camera.principal_point if xy is None else xy
+    d = _ray_world(camera, pose, xy)
+    return float(np.arccos(np.clip(abs(plane.normal @ d), 0.0, 1.0)))
+
+
+def looming_from_range_fn(range_fn: Callable[[float], float], t_s: float, eps_s: float = 1e-4) -> float:
+    """Instantaneous looming ``L = -(dR/dt) / R`` (eq. 1 of the paper) at ``t_s``.
+
+    ``range_fn`` gives the range at a time; the derivative of ``ln R`` is taken by
+    a central difference, exact to O(eps^2) for a smooth trajectory.
+    """
+    r_plus, r_minus = range_fn(t_s + eps_s), range_fn(t_s - eps_s)
+    return -float(np.log(r_plus) - np.log(r_minus)) / (2.0 * eps_s)
+
+
+def rotation_fixating(camera: Camera, xy: tuple[float, float]) -> np.ndarray:
+    """Rotation ``R`` (3 x 3) that turns the ray through pixel ``xy`` onto the optical axis.
+
+    The smallest such rotation (about the axis ``d x z``), so that the virtual
+    camera does not roll.  ``R`` maps camera-frame vectors to the turned
+    camera's frame: ``R @ ray_cam(xy) = (0, 0, 1)``.
+    """
+    d = camera.ray_cam(xy)
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(d, z)
+    s = float(np.linalg.norm(axis))
+    c = float(d @ z)
+    if s < 1e-12:
+        return np.eye(3)
+    return rotation_about_axis(axis / s, math.atan2(s, c))

@@ -1,0 +1,99 @@
+"""Looming from log range ratios over time: the one constant-speed step every method uses.
+
+A method measures ``s = ln(R_ref / R_now)``, the log linear magnification of
+the fixated patch over a baseline of ``x`` seconds (one frame for the
+baselines, several for the robust method).  Ground truth is the
+*instantaneous* looming ``L = -(dR/dt)/R`` (eq. 1 of the paper) at the newest
+frame.  The plain difference ``s / x`` is the mean looming over the baseline,
+its value near the middle: for the experiments' 20 mm steps it is
+``ln(420/400) / (20/400) = 0.976`` of the truth at 400 mm.  At constant
+closing speed ``v``, ``R_ref = R_now + v x`` exactly, so
+
+.. math:: e^{s} - 1 = \\frac{v x}{R_\\text{now}} = L\\,x, \\qquad L = \\frac{e^{s} - 1}{x}
+
+is exact with no lag; its inverse, ``s = ln(1 + L x)``, turns a reported
+looming back into the log magnification it implies
+(:func:`log_scale_from_looming`, the ``log_scale_step`` of every
+:class:`~looming.core.results.LoomingEstimate`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .results import LoomingError
+
+__all__ = ["SCHEMES", "looming_from_log_scale", "log_scale_from_looming", "looming_from_log_range_ratios"]
+
+SCHEMES = ("constant_speed", "second_order", "backward")
+
+
+def looming_from_log_scale(
+    log_scale: float, dt_s: float, scheme: str = "constant_speed", prev_log_scale: float | None = None, prev_dt_s: float | None = None
+) -> float:
+    """Looming at the newer frame from the log magnification ``s`` over a baseline ``dt_s``.
+
+    .. math::
+        L = \\frac{e^{s} - 1}{\\Delta t} \\;(\\text{constant\\_speed}), \\quad
+        \\frac{s}{\\Delta t} \\;(\\text{backward}), \\quad
+        \\frac{3 s_k - s_{k-1}}{2 \\Delta t} \\;(\\text{second\\_order})
+
+    The second-order form needs the previous step over the same ``dt``; without
+    it (first pair, or unequal intervals) it falls back to ``backward``.  It
+    multiplies the variance of independent step errors by 2.5 and is exact only
+    to second order; ``constant_speed`` (the default) adds no noise and is exact
+    at constant speed.
+
+    Parameters
+    ----------
+    log_scale : float
+        ``s = ln(R_ref / R_now)`` (dimensionless).
+    dt_s : float
+        Baseline in seconds (> 0).
+    scheme : {"constant_speed", "second_order", "backward"}
+    prev_log_scale, prev_dt_s : float, optional
+        The previous step, for ``second_order``.
+
+    Returns
+    -------
+    float
+        Looming in 1/s.
+    """
+    if not dt_s > 0:
+        raise LoomingError(f"dt_s must be positive, got {dt_s!r}")
+    if scheme == "constant_speed":
+        return math.expm1(log_scale) / dt_s
+    if scheme == "backward":
+        return log_scale / dt_s
+    if scheme == "second_order":
+        if prev_log_scale is None or prev_dt_s is None or not math.isfinite(prev_log_scale) or abs(prev_dt_s - dt_s) > 1e-9 * dt_s:
+            return log_scale / dt_s
+        return (3.0 * log_scale - prev_log_scale) / (2.0 * dt_s)
+    raise LoomingError(f"scheme must be one of {', '.join(SCHEMES)}, got {scheme!r}")
+
+
+def log_scale_from_looming(looming_per_s: float, dt_s: float) -> float:
+    """``ln(1 + L dt)``: the log magnification over ``dt_s`` that looming ``L`` implies at
+    constant closing speed (the inverse of the constant-speed step); NaN when ``L dt <= -1``."""
+    x = looming_per_s * dt_s
+    return math.log1p(x) if x > -1.0 else math.nan
+
+
+def looming_from_log_range_ratios(baselines_s: np.ndarray, log_range_ratios: np.ndarray, weights: np.ndarray | None = None) -> float:
+    """Instantaneous looming at the newest frame from several baselines ``ell_j = ln(R_{k-j}/R_k)``.
+
+    The constant-speed step over every baseline at once (least squares through the origin):
+
+    .. math:: L_k = \\frac{\\sum_j w_j x_j (e^{\\ell_j} - 1)}{\\sum_j w_j x_j^2}
+
+    with ``x_j = t_k - t_{k-j} > 0``.  NaN when no baseline is positive.
+    """
+    x = np.asarray(baselines_s, dtype=float)
+    y = np.expm1(np.asarray(log_range_ratios, dtype=float))
+    w = np.ones_like(x) if weights is None else np.asarray(weights, dtype=float)
+    den = float((w * x * x).sum())
+    if not den > 0:
+        return math.nan
+    return float((w * x * y).sum() / den)

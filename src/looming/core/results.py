@@ -1,0 +1,191 @@
+"""Result values and the one error type: what every method returns, with one meaning per field.
+
+Every looming method, the paper's, the robust one and each baseline, returns
+a :class:`LoomingEstimate` per frame; two-frame scale measurements return a
+:class:`ScaleEstimate`; every slant measurement a :class:`SlantEstimate`.
+``to_dict()`` of each is JSON as it stands: non-finite numbers become
+``null`` (:func:`json_safe`), never ``NaN``.
+
+A bad *argument* (wrong type, impossible value) raises :class:`LoomingError`
+with one line naming the argument; a frame on which nothing can be measured
+gives a result with ``valid=False`` and a reason.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, fields, is_dataclass
+from typing import Any
+
+import numpy as np
+
+__all__ = ["LoomingError", "LoomingEstimate", "ScaleEstimate", "SlantEstimate", "json_safe", "finite_or_none"]
+
+
+class LoomingError(ValueError):
+    """A user-facing error: a bad argument or input, said in one line (the CLI prints it and exits 2)."""
+
+
+def finite_or_none(x: Any) -> float | None:
+    """``float(x)`` when it is a finite number, else None (for JSON)."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return None
+    return v if math.isfinite(v) else None
+
+
+def json_safe(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by None, NumPy scalars and arrays made
+    Python numbers and lists, tuples made lists and dataclasses made dicts, recursively:
+    what ``json.dumps(..., allow_nan=False)`` accepts."""
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, (int, np.integer)) and not isinstance(obj, np.bool_):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    if isinstance(obj, (float, np.floating)):
+        return finite_or_none(obj)
+    if isinstance(obj, dict):
+        return {str(k): json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return json_safe(obj.tolist())
+    if is_dataclass(obj) and not isinstance(obj, type):
+        if hasattr(obj, "to_dict"):
+            return json_safe(obj.to_dict())
+        return json_safe({f.name: getattr(obj, f.name) for f in fields(obj)})
+    return str(obj)
+
+
+@dataclass(frozen=True)
+class LoomingEstimate:
+    """Looming measured at one frame; every field means the same for every method.
+
+    Attributes
+    ----------
+    t_s : float
+        Time of the frame in seconds.
+    looming_per_s : float
+        ``L = -(dR/dt)/R`` at ``t_s`` in 1/s (positive when approaching): finite
+        when valid, NaN when invalid.
+    slant_rad, tilt_rad : float
+        The method's estimate of the fixated surface's slant (angle between its
+        normal and the line of sight, in ``[0, pi/2)``) and tilt (image direction
+        in which the surface recedes, in ``[0, pi)``); NaN when not measured.
+    valid : bool
+        False when no looming could be measured; ``reason`` then says why.
+    reason : str
+        Empty when valid.
+    confidence : float
+        In [0, 1]; 0 when invalid.
+    density : float
+        Relative linear texture density of the run, ``sqrt(gamma / gamma_first)``
+        with ``gamma`` the texture density per unit image area (eq. 6-11):
+        ``R / R_first`` on a fronto-parallel surface, ``R / R_first *
+        sqrt(cos(theta_first) / cos(theta))`` in general (eq. 11, corrected in
+        NOTES.md).  1 at the first frame of a run (a run starts at the first frame
+        and after every invalid one); NaN when invalid or when the method does not
+        measure texture density (the correspondence baselines).
+    log_scale_step : float
+        ``ln(1 + L dt)``, ``dt`` the interval from the previous frame: the log
+        linear magnification of the fixated patch over that interval that the
+        reported looming implies at constant closing speed (so
+        ``ln(R_prev / R_now)`` when the estimate is right).  Filled in by
+        :class:`looming.LoomingEstimator`; NaN when invalid.
+    method : str
+        Name of the method that produced the estimate.
+    extras : dict
+        Method-specific diagnostics, JSON-serialisable (e.g. the paper's count
+        ``gamma_per_px``, the robust method's spectral correlation).
+    """
+
+    t_s: float
+    looming_per_s: float = math.nan
+    slant_rad: float = math.nan
+    tilt_rad: float = math.nan
+    valid: bool = False
+    reason: str = ""
+    confidence: float = 0.0
+    density: float = math.nan
+    log_scale_step: float = math.nan
+    method: str = ""
+    extras: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def ttc_s(self) -> float:
+        """Time to contact ``1/L`` in seconds (``inf`` when not approaching or invalid)."""
+        if not self.valid or not math.isfinite(self.looming_per_s) or self.looming_per_s <= 0:
+            return math.inf
+        return 1.0 / self.looming_per_s
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields and ``ttc_s`` as JSON-safe values (non-finite numbers are None)."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}
+        d["ttc_s"] = self.ttc_s
+        return json_safe(d)
+
+    @staticmethod
+    def invalid(t_s: float, reason: str, method: str = "", **kw: Any) -> "LoomingEstimate":
+        """An estimate with ``valid=False`` and the ``reason``."""
+        return LoomingEstimate(t_s=t_s, valid=False, reason=reason, method=method, **kw)
+
+
+@dataclass(frozen=True)
+class ScaleEstimate:
+    """Linear magnification of the fixated surface patch from frame a to frame b.
+
+    ``scale`` is above 1 when b is closer; NaN when nothing was measured
+    (``valid=False`` with the reason; a measured scale outside the valid range
+    is kept, marked invalid).
+    """
+
+    scale: float
+    valid: bool
+    reason: str = ""
+    confidence: float = 0.0
+
+    def to_dict(self) -> dict[str, Any]:
+        return json_safe(asdict(self))
+
+
+@dataclass(frozen=True)
+class SlantEstimate:
+    """Slant and tilt of a surface patch from its directional texture densities (eq. 15-17).
+
+    Attributes
+    ----------
+    slant_rad : float
+        ``arccos(d_min / d_max)`` (eq. 17), in ``[0, pi/2)``.
+    tilt_rad : float
+        Image direction of the depth gradient, in ``[0, pi)``: the direction of
+        ``d_max`` (the texture is compressed along the tilt, eq. 16).
+    d_min, d_max : float
+        Directional densities across and along the tilt (eq. 15 and 16), in the
+        measuring method's units (crossings per pixel for the paper's radial
+        lines; relative for the spectral fit).
+    valid : bool
+    reason : str
+    ellipse : (float, float, float)
+        Coefficients ``(a, b, c)`` of the fitted ellipse of directional scales,
+        normalised to ``a = 1`` (``(1, 0, 0)`` when not fitted); the robust
+        method warm-starts the next frame's fit from them.
+    """
+
+    slant_rad: float
+    tilt_rad: float
+    d_min: float
+    d_max: float
+    valid: bool
+    reason: str = ""
+    ellipse: tuple[float, float, float] = (1.0, 0.0, 0.0)
+
+    @staticmethod
+    def invalid(reason: str) -> "SlantEstimate":
+        nan = math.nan
+        return SlantEstimate(nan, nan, nan, nan, False, reason)
+
+    def to_dict(self) -> dict[str, Any]:
+        return json_safe(asdict(self))

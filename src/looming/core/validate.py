@@ -1,0 +1,101 @@
+"""One validation path for the arguments of every public entry point.
+
+Each check takes the argument's name and value, returns the value in its
+canonical type (``float``, ``int``, a tuple) and raises
+:class:`~looming.core.results.LoomingError` with one line naming the
+argument otherwise, before any allocation or work is done.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import Any
+
+import numpy as np
+
+from .results import LoomingError
+
+__all__ = [
+    "check_real",
+    "check_int",
+    "check_bool",
+    "check_xy",
+    "check_time",
+    "check_optional_rate",
+    "check_choice",
+]
+
+
+def _is_real(value: Any) -> bool:
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def check_real(
+    name: str,
+    value: Any,
+    lo: float | None = None,
+    hi: float | None = None,
+    *,
+    lo_open: bool = False,
+    hi_open: bool = False,
+) -> float:
+    """``value`` as a finite ``float`` within ``[lo, hi]`` (ends open when asked)."""
+    if not _is_real(value):
+        raise LoomingError(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise LoomingError(f"{name} must be finite, got {value!r}")
+    if lo is not None and (v < lo or (lo_open and v == lo)):
+        raise LoomingError(f"{name} must be {'>' if lo_open else '>='} {lo:g}, got {value!r}")
+    if hi is not None and (v > hi or (hi_open and v == hi)):
+        raise LoomingError(f"{name} must be {'<' if hi_open else '<='} {hi:g}, got {value!r}")
+    return v
+
+
+def check_int(name: str, value: Any, lo: int | None = None, hi: int | None = None) -> int:
+    """``value`` as an ``int`` within ``[lo, hi]`` (integral floats are refused: a count is a count)."""
+    if not isinstance(value, (numbers.Integral, np.integer)) or isinstance(value, (bool, np.bool_)):
+        raise LoomingError(f"{name} must be an integer, got {value!r}")
+    v = int(value)
+    if lo is not None and v < lo:
+        raise LoomingError(f"{name} must be >= {lo}, got {v}")
+    if hi is not None and v > hi:
+        raise LoomingError(f"{name} must be <= {hi}, got {v}")
+    return v
+
+
+def check_bool(name: str, value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise LoomingError(f"{name} must be true or false, got {value!r}")
+    return bool(value)
+
+
+def check_xy(name: str, value: Any) -> tuple[float, float]:
+    """A pixel position: two finite numbers."""
+    try:
+        n = len(value)
+    except TypeError:
+        raise LoomingError(f"{name} must be a pair (x, y) of numbers, got {value!r}") from None
+    if isinstance(value, (str, bytes)) or n != 2:
+        raise LoomingError(f"{name} must be a pair (x, y) of numbers, got {value!r}")
+    return (check_real(f"{name}[0]", value[0]), check_real(f"{name}[1]", value[1]))
+
+
+def check_time(t_s: Any, last_t_s: float | None, name: str = "t_s") -> float:
+    """A frame time: finite, and later than the previous frame's."""
+    t = check_real(name, t_s)
+    if last_t_s is not None and not t > last_t_s:
+        raise LoomingError(f"{name} must increase from frame to frame ({t!r} after {last_t_s!r})")
+    return t
+
+
+def check_optional_rate(name: str, value: Any) -> float | None:
+    """An optional rate (e.g. a gyro's slant rate in rad/s): None or a finite number."""
+    return None if value is None else check_real(name, value)
+
+
+def check_choice(name: str, value: Any, choices: tuple[str, ...] | list[str]) -> str:
+    if not isinstance(value, str) or value not in choices:
+        raise LoomingError(f"{name} must be one of {', '.join(map(str, choices))}, got {value!r}")
+    return value

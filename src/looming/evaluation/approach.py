@@ -1,0 +1,102 @@
+"""Run an estimator causally over a rendered approach and compare with ground truth.
+
+Each estimate uses only the frames up to its own.  ``rel_err = |est - true| /
+|true|`` over the valid frames; the slant error over the valid frames whose
+slant was measured.  Following the paper's protocol (section 4), the slant
+rate comes from the "encoder" (the scene's true ``d(theta)/dt``) unless
+``slant_rate="image"``: the paper's translation-only runs take
+``d(theta)/dt = 0`` and its rotating run takes it from an encoder.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+from ..core.estimator import LoomingEstimator
+from ..core.methods import DEFAULT_METHOD
+from ..core.results import LoomingError, json_safe
+from ..synthetic.scenes import ApproachScene
+from .metrics import summarize_approach_frames
+
+__all__ = ["ApproachResult", "run_approach", "SLANT_RATE_SOURCES"]
+
+SLANT_RATE_SOURCES = ("external", "image")
+
+
+@dataclass(frozen=True)
+class ApproachResult:
+    """Frames and summary of one approach, as the JSON of ``looming experiment approach``.
+
+    ``densities`` holds one areal texture density per frame for the figures
+    (figs. 7-8): the paper's ``gamma`` (primitives per pixel) when the method
+    reports it, else ``density ** 2`` (relative; both scale as ``R^2``).
+    """
+
+    texture: str
+    slant_deg: float
+    rotation_deg_per_step: float
+    method: str
+    frames: list[dict[str, Any]]
+    summary: dict[str, float]
+    densities: list[float] = field(default_factory=list)
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d.pop("densities")
+        return json_safe(d)
+
+
+def run_approach(
+    scene: ApproachScene,
+    method: str = DEFAULT_METHOD,
+    slant_rate: str = "external",
+    progress: Any = None,
+    **options: Any,
+) -> ApproachResult:
+    """Render ``scene`` frame by frame and run ``method`` over it causally.
+
+    Parameters
+    ----------
+    scene : ApproachScene
+    method : str
+        Any name of :func:`looming.available_methods`, optionally with
+        options: ``"robust:blur_sigma_px=1.5"`` (the label kept in the result).
+    slant_rate : {"external", "image"}
+        Where ``d(theta)/dt`` comes from: the scene's encoder (the paper's
+        protocol) or the image.
+    progress : callable, optional
+        Called with the frame index after each frame.
+    **options
+        Passed to the method.
+    """
+    if slant_rate not in SLANT_RATE_SOURCES:
+        raise LoomingError(f"slant rate source must be one of {SLANT_RATE_SOURCES}, got {slant_rate!r}")
+    est = LoomingEstimator(scene.camera, scene.window_px, method=method, **options)
+    frames: list[dict[str, Any]] = []
+    densities: list[float] = []
+    for fr in scene.frames():
+        rate = fr.slant_rate_rad_s if slant_rate == "external" else None
+        e = est.update(fr.image, fr.t_s, slant_rate_rad_s=rate)
+        frames.append(
+            {
+                "range_mm": fr.range_mm,
+                "looming_true": fr.looming_true_per_s,
+                "looming_est": float(e.looming_per_s) if e.valid else None,
+                "slant_true_deg": math.degrees(fr.slant_rad),
+                "slant_est_deg": math.degrees(e.slant_rad) if math.isfinite(e.slant_rad) else None,
+                "valid": bool(e.valid),
+                "reason": e.reason,
+            }
+        )
+        densities.append(float(e.extras.get("gamma_per_px", e.density**2)))
+        if progress is not None:
+            progress(fr.index)
+    name = scene.texture.name if hasattr(scene.texture, "name") else str(scene.texture)
+    return ApproachResult(
+        texture=name, slant_deg=float(scene.slant_deg), rotation_deg_per_step=float(scene.rotation_deg_per_step),
+        method=method, frames=frames, summary=summarize_approach_frames(frames), densities=densities,
+    )
+
+

@@ -1,0 +1,146 @@
+"""Figures of the evaluation: the section 4 experiments (figs. 7-14) and the bench (the only evaluation module that imports matplotlib, and only when a figure is drawn)."""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Sequence
+
+import numpy as np
+
+from ..core.io import atomic_path
+from .approach import ApproachResult
+from .reports import format_percent
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .bench import BenchRow
+
+__all__ = ["plot_looming", "plot_density", "plot_bench", "suite_figures"]
+
+
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _save(fig, path: str | Path, tight: bool = True) -> Path:
+    """Write ``fig`` atomically to ``path`` (format from the suffix) and close it."""
+    try:
+        with atomic_path(path) as tmp:
+            fig.savefig(tmp, dpi=110, bbox_inches="tight" if tight else None, format=Path(path).suffix.lstrip(".") or "png")
+    finally:
+        _plt().close(fig)
+    return Path(path)
+
+
+def _title(res: ApproachResult) -> str:
+    rot = f", rotating {res.rotation_deg_per_step:+g} deg/step" if res.rotation_deg_per_step else ""
+    return f"{res.texture}: slant {res.slant_deg:g} deg{rot} ({res.method})"
+
+
+def plot_looming(results: ApproachResult | Sequence[ApproachResult], path: str | Path) -> Path:
+    """Calculated against actual looming along the approach (as the paper's figs. 9-14)."""
+    plt = _plt()
+    results = [results] if isinstance(results, ApproachResult) else list(results)
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    r0 = results[0]
+    rng = np.array([f["range_mm"] for f in r0.frames])
+    ax.plot(rng, [f["looming_true"] for f in r0.frames], "k-", lw=2, label="actual")
+    markers = "os^dv<>"
+    for i, res in enumerate(results):
+        pts = [(f["range_mm"], f["looming_est"]) for f in res.frames if f["valid"]]
+        if pts:
+            x, y = zip(*pts)
+            med = res.summary.get("median_rel_err")
+            lab = f"calculated, {res.method}" + (f" (median err {format_percent(med, 1, unit='%')})" if med is not None else "")
+            ax.plot(x, y, markers[i % len(markers)] + "--", ms=4, lw=0.8, label=lab)
+    ax.set_xlabel("range R (mm)")
+    ax.set_ylabel("looming L (1/step)")
+    ax.invert_xaxis()
+    ax.set_title(_title(r0) if len(results) == 1 else _title(r0).rsplit(" (", 1)[0], fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_density(result: ApproachResult, path: str | Path) -> Path:
+    """Texture density against range, log-log, with the ``R^2`` law through the first frame (figs. 7-8)."""
+    plt = _plt()
+    rng = np.array([f["range_mm"] for f in result.frames])
+    dens = np.array(result.densities, dtype=float)
+    ok = np.isfinite(dens) & (dens > 0)
+    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    ax.loglog(rng[ok], dens[ok], "o", ms=4, label="measured density")
+    if ok.sum() >= 2:
+        slope, icpt = np.polyfit(np.log(rng[ok]), np.log(dens[ok]), 1)
+        ref = dens[ok][0] * (rng[ok] / rng[ok][0]) ** 2
+        ax.loglog(rng[ok], ref, "k--", lw=1, label="R^2 law")
+        ax.set_title(f"{result.texture}: density vs range (fitted exponent {slope:.2f})", fontsize=10)
+    ax.set_xlabel("range R (mm)")
+    ax.set_ylabel("texture density (primitives / px)" if result.method == "paper" else f"density ({result.method})")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return _save(fig, path)
+
+
+def plot_bench(rows: Sequence["BenchRow"], path: str | os.PathLike[str]) -> Path:
+    """Median relative error against ms per frame, one panel per condition, written atomically to ``path`` (PNG)."""
+    plt = _plt()
+    path = Path(path)
+    conds = list(dict.fromkeys(r.condition for r in rows))
+    methods = list(dict.fromkeys(r.method for r in rows))
+    colours = {m: plt.get_cmap("tab10")(i % 10) for i, m in enumerate(methods)}
+    ncol = min(3, len(conds))
+    nrow = int(math.ceil(len(conds) / ncol))
+    from matplotlib.ticker import NullFormatter
+
+    fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False, sharex=True)
+    for ax, cond in zip(axes.flat, conds):
+        none_valid = []
+        for r in rows:
+            if r.condition != cond:
+                continue
+            if r.median_rel_err is None or r.ms_per_frame is None:
+                none_valid.append(r.method)
+                continue
+            ax.scatter(r.ms_per_frame, max(r.median_rel_err, 1e-4) * 100, color=colours[r.method], s=20 + 60 * r.valid_fraction, edgecolor="k", linewidth=0.5, label=r.method)
+            if r.valid_fraction < 0.95:
+                ax.annotate(f"{r.valid_fraction:.0%} valid", (r.ms_per_frame, max(r.median_rel_err, 1e-4) * 100), fontsize=7, xytext=(4, 3), textcoords="offset points")
+        if none_valid:
+            ax.text(0.02, 0.02, "no valid estimate: " + ", ".join(none_valid), transform=ax.transAxes, fontsize=7, va="bottom")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.xaxis.set_minor_formatter(NullFormatter())
+        ax.tick_params(labelbottom=True)
+        ax.set_title(cond)
+        ax.set_xlabel("ms per frame (200 x 200 window)")
+        ax.set_ylabel("median relative error (%)")
+        ax.grid(True, which="both", alpha=0.3)
+    for ax in list(axes.flat)[len(conds):]:
+        ax.axis("off")
+    handles = [plt.Line2D([], [], marker="o", linestyle="", color=colours[m], markeredgecolor="k", label=m) for m in methods]
+    fig.legend(handles=handles, loc="lower center", ncol=min(len(methods), 6), frameon=False)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return _save(fig, path, tight=False)
+
+
+def suite_figures(results: Sequence[ApproachResult], out: str | Path) -> list[Path]:
+    """One looming figure per texture and case (all methods overlaid), one density figure per texture,
+    into ``out/figures/``."""
+    out = Path(out)
+    groups: dict[tuple, list] = {}
+    for r in results:
+        groups.setdefault((r.texture, r.slant_deg, r.rotation_deg_per_step), []).append(r)
+    paths = []
+    for (tex, slant, rot), rs in groups.items():
+        tag = f"{tex}_slant{slant:g}" + (f"_rot{rot:+g}" if rot else "")
+        paths.append(plot_looming(rs, out / "figures" / f"looming_{tag}.png"))
+        if slant == 0 and not rot:
+            paper = [r for r in rs if r.method == "paper"] or rs
+            paths.append(plot_density(paper[0], out / "figures" / f"density_{tex}.png"))
+    return paths

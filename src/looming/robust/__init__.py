@@ -1,0 +1,152 @@
+"""Robust looming from the texture's spectrum over scales and directions (``method="robust"``).
+
+The paper counts thresholded Sobel primitives in a window.  On real,
+multi-scale surfaces the count stops following the ``R^2`` law of eq. (11):
+as the camera approaches, finer subtexture crosses the fixed threshold
+(``NOTES.md``; the paper names these "subtextures" as its main error source).
+This module measures the texture density at *every* scale and direction at
+once and never thresholds.
+
+Density across scales and directions
+------------------------------------
+The window ``I`` (side ``N`` px) around the fixation point is weighted by a
+Hann window ``w`` (so that texels entering or leaving it fade in and out
+instead of jumping) after subtracting its weighted mean, and its power
+spectrum ``P(omega) = |F[w (I - mean)]|^2`` is sampled on a log-polar grid
+``Q(u, phi) = ln P(e^u, phi)``: ``e^u`` is the spatial frequency in cycles per
+window, ``phi`` the direction of the wave vector in the image.  ``P`` in the
+band ``[e^u, e^{u+du}]`` and direction ``[phi, phi+dphi]`` is the energy of
+the texture at that scale and orientation, the same quantity as a
+``sigma^2``-normalised directional gradient energy at ``sigma ~ N/(2 pi e^u)``
+summed over a ``du``-wide octave band, but computed for all scales by one FFT.
+
+Only the band of wavelengths ``[min_wavelength_px, max_wavelength_frac * N]``
+(4 px to N/10) is used: finer scales are fixed in the image by the camera's
+blur and the pixel grid (they do not move when the surface does; a known
+extra blur moves the fine limit out and is divided out, ``blur_sigma_px``),
+coarser ones span only a few DFT cells, where the fixed window's own spectral
+spread pins the shift toward zero.
+
+Why the spectrum shifts by the log of the range ratio
+-----------------------------------------------------
+If frame ``b`` is frame ``a`` magnified by ``m`` about the fixation point
+(``b(x) = a(x/m)``), its spectrum is ``P_b(omega) = m^2 P_a(m omega)``, i.e.
+
+.. math:: Q_b(u, \\phi) = Q_a(u + \\ln m, \\phi) + c
+
+a pure shift along ``u`` by ``ln m = ln(R_a / R_b)`` for a fronto-parallel
+surface, whatever the texture's scales are: every scale moves by the same
+amount, so subtexture that appears is simply more of the spectrum entering the
+band at its fine end.  ``c`` absorbs a change in brightness gain; an offset only
+changes the (removed) mean; a shift of the window moves the phase, not ``P``;
+a roll of the camera about its optical axis shifts ``Q`` along ``phi``.
+
+A window fixed in the image sees a smaller surface patch in ``b``, and that
+difference alone pulled the fitted shift 4-6 % short per 20 mm step.  So the
+window of the later frame is *enlarged* by the predicted magnification
+(Hann side ``m N``, centred on the fixation point to the sub-pixel, DFT
+zero-padded to 1.28 N): both windows then weight the same surface patch and
+the relation above holds exactly; the prediction may be 30 % off without
+changing the result.  The two spectra stay strongly correlated, so their fine
+structure (not only the smooth mean profile, which is nearly featureless on
+fractal textures such as sand or gravel) fixes the shift.
+
+A general local affine change ``x_b = (I + E) x_a`` with ``E = s0 I + [[p, q],
+[q, -p]]`` plus a small rotation ``rho`` moves the log-polar spectrum, to first
+order in ``p, q, rho``, as
+
+.. math::
+    Q_b(u, \\phi) = Q_a\\big(u + s_0 + p\\cos 2\\phi + q \\sin 2\\phi,\\;
+                           \\phi - \\rho - p \\sin 2\\phi + q \\cos 2\\phi\\big) + c
+
+and :func:`match_spectra` fits ``(s0, p, q, rho, c)`` by Gauss-Newton.  The
+directional log-magnification ``s(phi) = s0 + p cos 2phi + q sin 2phi`` is the
+ellipse of directional densities of ``NOTES.md`` (in its log, linearised
+form) for the *change* between two frames.
+
+Slant and tilt
+--------------
+*From the texture* (:func:`spectral_slant`, one frame): under the local
+affine model an isotropic surface texture seen at slant ``theta`` is
+compressed by ``cos(theta)`` along the tilt, so the radial log-spectrum along
+each direction is one profile shifted by ``ln|B e_phi|``; the shifts over 32
+directions are fitted by the ellipse ``|B e_phi|^2 = a + b cos 2phi + c sin
+2phi`` (eqs. 15-17 over all directions, ``NOTES.md``).  This assumes an
+isotropic texture; several Brodatz plates are not (D4 reads 53 deg when
+fronto-parallel).
+
+*From perspective* (:func:`perspective_tan_slant`, every
+``perspective_slant_every`` frames, the default): the magnification since the
+reference frame is larger on the near side of a slanted plane,
+``s0(x) = eps (1 - 1.5 x tan(theta) / f)``; four half-size sub-windows give
+its gradient, hence ``tan(theta)`` and the tilt.  Needs only a homogeneous
+texture.
+
+*From motion* (a turning surface with the encoder's rate): the anisotropic
+strain ``r = hypot(p, q)`` over a baseline in which the slant turns by
+``delta`` is ``|ln(cos theta_now / cos theta_ref)| / 2 ~ tan(theta) |delta| / 2``,
+so ``theta = atan(2 r / |delta|) + delta / 2``, with the tilt along the
+strain's principal axis.
+
+Looming
+-------
+With ``A = (f/R) diag(cos theta, 1)`` in tilt-aligned axes, the linear
+magnification is ``f/R`` across the tilt and ``f cos(theta)/R`` along it, so
+the across-tilt strain is the log range ratio ``ell = ln(R_ref / R_now)``
+(the slant-independent ``D_min`` term of ``NOTES.md``), and the mean ``s0``
+(half the log area magnification) is ``ell + 1/2 ln(cos theta_now / cos
+theta_ref)``: differentiated, the corrected eq. (13),
+``L = -1/2 dln(gamma)/dt + 1/2 tan(theta) dtheta/dt``.  With an external slant
+rate (gyro/encoder) the sign of the slant change is known and
+``ell = s0 + sign(rate) r`` (no slant value needed, so anisotropic textures do
+not hurt); with a zero rate ``ell = s0``.  Without one, the image decides:
+``ell = s0 -+ r`` by which principal axis lies nearer the texture's tilt when
+``r`` exceeds ``strain_noise``, else ``s0``.
+
+Temporal fusion (causal)
+------------------------
+Each new frame is matched against the frame ``history`` frames back (4 by
+default; fewer at the start), giving ``ell = ln(R_ref/R_k)`` over the baseline
+``x = t_k - t_ref``.  For a constant closing speed ``R_ref = R_k + v x``
+exactly, so
+
+.. math:: e^{\\ell} - 1 = L_k \\, x
+
+gives the *instantaneous* looming at the newest frame with no lag for
+constant speed (a fit of ``ln R`` against time would lag half its span,
+about 2.5 % per frame at 400 mm in 20 mm steps).  If the speed changes, the
+estimate is the mean closing speed over the baseline divided by the newest
+range: a delay of ``history / 2`` = 2 frames in the speed.
+(:func:`looming_from_log_range_ratios` takes several baselines at once.)
+
+References
+----------
+.. [1] The paper, eqs. (1), (11)-(17) (as corrected in ``NOTES.md``).
+.. [2] B. S. Reddy, B. N. Chatterji, "An FFT-based technique for translation,
+   rotation, and scale-invariant image registration", IEEE TIP 5(8), 1996
+   (log-polar magnitude spectra).
+.. [3] T. Lindeberg, J. Garding, "Shape-adapted smoothing in estimation of 3-D
+   shape cues from affine deformations of local 2-D brightness structure",
+   Image and Vision Computing 15, 1997 (slant and tilt from affine texture
+   distortion, and its isotropy assumption).
+"""
+
+
+from .config import RobustConfig
+from .match import SpectralMatch, match_spectra
+from .method import RobustMethod
+from .scale import relative_scale
+from .slant import perspective_tan_slant, spectral_slant
+from .spectrum import LogPolarSpectrum, window_spectrum
+
+__all__ = [
+    "RobustConfig",
+    "LogPolarSpectrum",
+    "SpectralMatch",
+    "window_spectrum",
+    "spectral_slant",
+    "perspective_tan_slant",
+    "match_spectra",
+    "relative_scale",
+    "RobustMethod",
+]

@@ -1,0 +1,168 @@
+"""Knobs of the robust method, in one frozen dataclass."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..core.options import config_from_options
+from ..core.results import LoomingError
+
+__all__ = ["RobustConfig"]
+
+
+@dataclass(frozen=True)
+class RobustConfig:
+    """Knobs of the robust method (defaults are the ones the benchmarks use).
+
+    Attributes
+    ----------
+    min_wavelength_px : float
+        Finest wavelength used (px).  Finer scales are fixed by the camera's
+        blur and the pixel grid; 4 px keeps the pixel's box blur below 20 %.
+    max_wavelength_frac : float
+        Coarsest wavelength as a fraction of the window side (0.1: a 200 px
+        window uses wavelengths up to 20 px).  Coarser scales span only a few
+        DFT cells, where the fixed window's own spectral spread pins the
+        shift toward 0 (with 0.25 the shifts came out 5-10 % short).
+    n_log_radius : int
+        Log-polar samples along ``u = ln(frequency)`` over the band.
+    n_orient : int
+        Directions over ``[0, pi)``.
+    dft_pad : float
+        DFT side as a multiple of the window side (> 1 leaves room for a
+        window enlarged by the expected magnification).
+    history : int
+        Baseline in frames: each new frame is matched against the frame this
+        many frames back (temporal fusion, module docstring; no lag at
+        constant speed, 2 frames' delay in a changing speed for 4).
+    max_baseline_scale, max_baseline_rotation_rad : float
+        The baseline shrinks below ``history`` frames when the predicted
+        magnification (or image rotation) over it would exceed these: large
+        steps and fast roll keep the two spectra within the matcher's reach.
+    iterations : int
+        Gauss-Newton iterations per match.
+    min_contrast : float
+        Minimum RMS contrast in the band, relative to the mean brightness,
+        for the window to count as textured.
+    max_fine_ratio : float
+        A window whose mean spectral power per DFT cell at wavelengths finer
+        than ``min_wavelength_px`` exceeds this multiple of the band's is taken
+        as pixel noise (white noise: 1; the suite's textures: below 0.15).
+    blur_sigma_px : float
+        Known Gaussian blur of the camera (px, standard deviation), divided out
+        of the spectrum.  A blur fixed in the image pulls the measured shift
+        toward zero (1.5 px of unmodelled blur: 12-16 % low); 0 assumes only
+        the pixel's own box blur, which the 4 px band limit keeps small.
+    min_match_corr : float
+        Minimum correlation between the matched log-spectra of two frames.
+    use_image_slant_rate : bool
+        Without an external slant rate, take ``dtheta/dt`` from the image
+        (across-tilt strain); False takes ``dtheta/dt = 0``.
+    slant_frames : int
+        Number of recent slant estimates averaged (each carried forward by the
+        encoder's rate when given) for the reported slant; with the
+        perspective slant, the number of its recent measurements whose median
+        is reported.
+    strain_noise : float
+        Anisotropic strain (``hypot(p, q)``, log units over the baseline)
+        below which the surface is taken as not turning when no external
+        slant rate is given.
+    perspective_slant_every : int
+        Every this many frames, measure the slant of a translating surface
+        from the gradient of the magnification across the window
+        (:func:`perspective_tan_slant`; needs only a homogeneous texture, not
+        an isotropic one) and report the median of the recent measurements
+        instead of the slant from the texture's anisotropy.  Each measurement
+        costs 8 half-size spectra and 4 matches (about 1.5 frames' worth);
+        0 turns it off.
+    min_motion_slant_change_rad : float
+        With an external slant rate, the slant is measured from motion (the
+        anisotropic strain against the known slant change, independent of
+        the texture's isotropy) when the slant changes by at least this much
+        over the baseline; otherwise from the texture.
+    max_slant_rad : float
+        Every slant the method reports is clipped to ``[0, max_slant_rad]``
+        (83 degrees: beyond it ``tan(theta)`` turns noise into nonsense).
+    min_window_scale : float
+        The window enlarged by the predicted magnification is never shrunk
+        below this fraction of its side (a receding surface).
+    coarse_search_log_scale : float
+        The first pair of a run is registered by an exhaustive search over
+        ``|ln m| <= coarse_search_log_scale`` and every rotation before refining.
+    max_scale_divergence : float
+        A Gauss-Newton match whose log scale moves further than this from its
+        start is taken as diverged (invalid).
+    min_spectral_overlap : float
+        A match needs at least this share of the band of b to fall on a's grid.
+    perspective_min_log_scale : float
+        The perspective slant is measured only once the window's log
+        magnification since the reference reaches this (below it the gradient
+        of the magnification is noise).
+    confidence_contrast_factor : float
+        Confidence falls linearly below ``confidence_contrast_factor *
+        min_contrast``.
+    """
+
+    min_wavelength_px: float = 4.0
+    max_wavelength_frac: float = 0.1
+    n_log_radius: int = 32
+    n_orient: int = 32
+    dft_pad: float = 1.28
+    history: int = 4
+    max_baseline_scale: float = 1.3
+    max_baseline_rotation_rad: float = 0.2
+    iterations: int = 2
+    min_contrast: float = 0.01
+    max_fine_ratio: float = 0.5
+    blur_sigma_px: float = 0.0
+    min_match_corr: float = 0.3
+    use_image_slant_rate: bool = True
+    slant_frames: int = 5
+    strain_noise: float = 0.002
+    perspective_slant_every: int = 4
+    min_motion_slant_change_rad: float = 0.03
+    max_slant_rad: float = 1.45
+    min_window_scale: float = 0.6
+    coarse_search_log_scale: float = 0.8
+    max_scale_divergence: float = 1.2
+    min_spectral_overlap: float = 0.3
+    perspective_min_log_scale: float = 0.02
+    confidence_contrast_factor: float = 5.0
+
+    def __post_init__(self) -> None:
+        if not (np.isfinite(self.min_wavelength_px) and self.min_wavelength_px >= 2.0):
+            raise LoomingError(f"min_wavelength_px must be >= 2, got {self.min_wavelength_px!r}")
+        if not (0.0 < self.max_wavelength_frac <= 0.5):
+            raise LoomingError(f"max_wavelength_frac must be in (0, 0.5], got {self.max_wavelength_frac!r}")
+        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("history", 1), ("iterations", 1), ("slant_frames", 1), ("perspective_slant_every", 0)):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < lo:
+                raise LoomingError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if self.n_orient % 4:
+            raise LoomingError(f"n_orient must be a multiple of 4, got {self.n_orient!r}")
+        if not (np.isfinite(self.blur_sigma_px) and self.blur_sigma_px >= 0):
+            raise LoomingError(f"blur_sigma_px must be >= 0, got {self.blur_sigma_px!r}")
+        if not (np.isfinite(self.max_baseline_scale) and self.max_baseline_scale > 1.0):
+            raise LoomingError(f"max_baseline_scale must be > 1, got {self.max_baseline_scale!r}")
+        if not (np.isfinite(self.max_baseline_rotation_rad) and self.max_baseline_rotation_rad > 0):
+            raise LoomingError(f"max_baseline_rotation_rad must be > 0, got {self.max_baseline_rotation_rad!r}")
+        if not (0.0 < self.max_slant_rad < math.pi / 2):
+            raise LoomingError(f"max_slant_rad must be in (0, pi/2), got {self.max_slant_rad!r}")
+        if not (0.5 <= self.min_window_scale <= 1.0):
+            raise LoomingError(f"min_window_scale must be in [0.5, 1], got {self.min_window_scale!r}")
+        for name in ("coarse_search_log_scale", "max_scale_divergence", "perspective_min_log_scale", "confidence_contrast_factor"):
+            if not getattr(self, name) > 0:
+                raise LoomingError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        if not (0.0 < self.min_spectral_overlap <= 1.0):
+            raise LoomingError(f"min_spectral_overlap must be in (0, 1], got {self.min_spectral_overlap!r}")
+        if not (1.0 <= self.dft_pad <= 2.0):
+            raise LoomingError(f"dft_pad must be in [1, 2], got {self.dft_pad!r}")
+
+    @staticmethod
+    def from_options(options: dict[str, Any]) -> "RobustConfig":
+        """The config from keyword options (:func:`looming.core.options.config_from_options`)."""
+        return config_from_options(RobustConfig, "robust", None, options)

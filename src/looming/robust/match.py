@@ -1,0 +1,211 @@
+"""Registration of two log-polar spectra: scale, anisotropic strain, rotation and gain."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..core.results import LoomingError
+from .config import RobustConfig
+from .spectrum import LogPolarSpectrum
+
+__all__ = ["SpectralMatch", "match_spectra", "sample_spectrum", "coarse_scale_rotation"]
+
+_DEFAULT = RobustConfig()
+
+
+@dataclass(frozen=True)
+class SpectralMatch:
+    """Change from spectrum a to spectrum b.
+
+    Attributes
+    ----------
+    log_scale : float
+        ``s0``: mean log linear magnification from a to b (``ln m``; > 0 approaching).
+    strain_p, strain_q : float
+        Anisotropic log-magnification: ``s(phi) = s0 + p cos 2phi + q sin 2phi``
+        along image direction ``phi``.
+    rotation_rad : float
+        Image rotation from a to b.
+    gain : float
+        ``c``: change of ``ln P`` (twice the log brightness-gain ratio).
+    corr : float
+        Correlation of the matched log-spectra over the band.
+    valid : bool
+    reason : str
+    """
+
+    log_scale: float
+    strain_p: float
+    strain_q: float
+    rotation_rad: float
+    gain: float
+    corr: float
+    valid: bool
+    reason: str = ""
+
+    def directional_log_scale(self, phi_rad: float) -> float:
+        """Log magnification along image direction ``phi_rad``."""
+        return self.log_scale + self.strain_p * math.cos(2 * phi_rad) + self.strain_q * math.sin(2 * phi_rad)
+
+
+def sample_spectrum(spec: LogPolarSpectrum, uu: np.ndarray, pp: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Bilinear samples of ``Q`` and the exact u- and phi-derivatives of the bilinear
+    interpolant at (uu, pp); phi periodic (pi).  (Exact derivatives matter: with
+    approximate ones Gauss-Newton converges to a point that is not the least-squares fit.)
+
+    Three ``cv2.remap`` look-ups: ``Q`` bilinearly; the forward u-difference at
+    the integer column, linearly along phi; the forward phi-difference at the
+    integer row, linearly along u.  Returns values, d/du, d/dphi and a mask of
+    the samples inside the u-range."""
+    tex = spec.__dict__.get("_tex")
+    q, g = spec.q, spec.grid
+    n_o, n_u = q.shape
+    if tex is None:
+        qq = np.concatenate([q, q[:1]], axis=0).astype(np.float32)  # row n_o wraps to row 0
+        du_ = np.zeros_like(qq)
+        du_[:, :-1] = qq[:, 1:] - qq[:, :-1]
+        dp_ = np.zeros_like(qq)
+        dp_[:-1] = qq[1:] - qq[:-1]
+        dp_[-1] = dp_[0]
+        tex = (qq, du_, dp_)
+        spec.__dict__["_tex"] = tex  # a cache, not part of the frozen value
+    shape = np.shape(uu)
+    x = ((np.reshape(uu, (1, -1)) - g.u[0]) * (1.0 / g.du)).astype(np.float32)
+    y = (np.reshape(pp, (1, -1)) * (n_o / math.pi) % n_o).astype(np.float32)
+    inside = ((x >= 0) & (x <= n_u - 1)).reshape(shape)
+    np.clip(x, 0, n_u - 1.0001, out=x)
+    xf = np.floor(x)
+    yf = np.floor(y)
+    lin, rep = cv2.INTER_LINEAR, cv2.BORDER_REPLICATE
+    val = cv2.remap(tex[0], x, y, lin, borderMode=rep)
+    gu = cv2.remap(tex[1], xf, y, lin, borderMode=rep)
+    gp = cv2.remap(tex[2], x, yf, lin, borderMode=rep)
+    return (
+        val.reshape(shape).astype(np.float64),
+        gu.reshape(shape).astype(np.float64) * (1.0 / g.du),
+        gp.reshape(shape).astype(np.float64) * (n_o / math.pi),
+        inside,
+    )
+
+
+def match_spectra(
+    spec_a: LogPolarSpectrum,
+    spec_b: LogPolarSpectrum,
+    init_log_scale: float = 0.0,
+    init_rotation_rad: float = 0.0,
+    iterations: int = 4,
+    anisotropic: bool = True,
+    config: RobustConfig | None = None,
+) -> SpectralMatch:
+    """Fit ``Q_b(u, phi) = Q_a(u + s(phi), phi - rho - p sin 2phi + q cos 2phi) + c`` by Gauss-Newton.
+
+    ``s(phi) = s0 + p cos 2phi + q sin 2phi`` (module docstring).  The residual
+    is taken over the band of b where the warped sample of a stays on a's grid.
+
+    Parameters
+    ----------
+    spec_a, spec_b : LogPolarSpectrum
+        Spectra of windows of the same size and config.
+    init_log_scale, init_rotation_rad : float
+        Starting point (e.g. the prediction from the previous frames).
+    iterations : int
+        Gauss-Newton steps.
+    anisotropic : bool
+        Fit ``p`` and ``q`` (else only ``s0``, ``rho`` and ``c``).
+    config : RobustConfig, optional
+        Gives ``min_spectral_overlap`` and ``max_scale_divergence`` (defaults when None).
+    """
+    nan = math.nan
+    cfg = config or _DEFAULT
+    if not (spec_a.valid and spec_b.valid):
+        return SpectralMatch(nan, nan, nan, nan, nan, nan, False, spec_a.reason or spec_b.reason)
+    g = spec_b.grid
+    if spec_a.grid is not g and spec_a.q.shape != spec_b.q.shape:
+        raise LoomingError("spectra of different window sizes or configs")
+    qb2 = spec_b.q[:, g.band]
+    qb = qb2.ravel()
+    ub = np.broadcast_to(g.u[g.band][None, :], qb2.shape).ravel()
+    ph = np.broadcast_to(g.phi[:, None], qb2.shape).ravel()
+    c2, s2 = np.broadcast_to(g.cos2, qb2.shape).ravel(), np.broadcast_to(g.sin2, qb2.shape).ravel()
+    s0, p, q_, rho, c = float(init_log_scale), 0.0, 0.0, float(init_rotation_rad), 0.0
+    n_par = 5 if anisotropic else 3
+    J = np.empty((qb.size, n_par))
+    eye = np.eye(n_par)
+    corr = nan
+    n_it = max(1, iterations)
+    for it in range(n_it):
+        su = s0 + p * c2 + q_ * s2
+        sp = -rho - p * s2 + q_ * c2
+        val, gu, gp, inside = sample_spectrum(spec_a, ub + su, ph + sp)
+        n_in = int(np.count_nonzero(inside))
+        if n_in < cfg.min_spectral_overlap * inside.size:
+            return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "spectra do not overlap (scale change too large)")
+        full = n_in == inside.size
+        r = qb - val - c
+        if it == n_it - 1:  # correlation before the last (small) step
+            a_, b_ = (val, qb) if full else (val[inside], qb[inside])
+            a_, b_ = a_ - a_.mean(), b_ - b_.mean()
+            den = math.sqrt(float((a_ @ a_) * (b_ @ b_)))
+            corr = float((a_ @ b_) / den) if den > 0 else 0.0
+        J[:, 0] = gu
+        J[:, 1] = -gp
+        J[:, 2] = 1.0
+        if anisotropic:
+            J[:, 3] = gu * c2 - gp * s2
+            J[:, 4] = gu * s2 + gp * c2
+        Jm, rm = (J, r) if full else (J[inside], r[inside])
+        H = Jm.T @ Jm
+        try:
+            delta = np.linalg.solve(H + (1e-12 * float(H.trace()) + 1e-300) * eye, Jm.T @ rm)
+        except np.linalg.LinAlgError:
+            return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "spectra carry no scale information")
+        s0 += float(delta[0])
+        rho += float(delta[1])
+        c += float(delta[2])
+        if anisotropic:
+            p += float(delta[3])
+            q_ += float(delta[4])
+        if not math.isfinite(s0) or abs(s0 - init_log_scale) > cfg.max_scale_divergence:
+            return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "scale match diverged")
+    return SpectralMatch(s0, p, q_, rho, c, corr, True)
+
+
+
+
+def coarse_scale_rotation(spec_a: LogPolarSpectrum, spec_b: LogPolarSpectrum, max_log_scale: float = 0.8) -> tuple[float, float]:
+    """Exhaustive search of ``(s0, rho)`` maximising the correlation of the log-polar spectra.
+
+    Shifts along ``u`` are tried every half sample up to ``max_log_scale``;
+    all ``n_orient`` circular shifts along ``phi`` at once by FFT.
+    """
+    g = spec_b.grid
+    qb = spec_b.q[:, g.band]
+    qb = qb - qb.mean()
+    ub = g.u[g.band]
+    best = (-np.inf, 0.0, 0.0)
+    n_o = g.phi.size
+    for s in np.arange(-max_log_scale, max_log_scale + 1e-9, 0.5 * g.du):
+        x = (ub + s - g.u[0]) / g.du
+        ok = (x >= 0) & (x <= g.u.size - 1)
+        if ok.sum() < 0.5 * ub.size:
+            continue
+        xi = np.clip(x[ok], 0, g.u.size - 1 - 1e-9)
+        x0 = np.floor(xi).astype(np.intp)
+        fx = xi - x0
+        qa = spec_a.q[:, x0] * (1 - fx) + spec_a.q[:, np.minimum(x0 + 1, g.u.size - 1)] * fx
+        qa = qa - qa.mean()
+        qbb = qb[:, ok] - qb[:, ok].mean()
+        # circular cross-correlation along phi: c[r] = sum qa[i - r] qb[i]
+        cc = np.fft.irfft(np.conj(np.fft.rfft(qa, axis=0)) * np.fft.rfft(qbb, axis=0), n=n_o, axis=0).sum(axis=1)
+        den = math.sqrt(float((qa * qa).sum() * (qbb * qbb).sum())) or 1.0
+        r = int(np.argmax(cc))
+        if cc[r] / den > best[0]:
+            best = (cc[r] / den, float(s), r * math.pi / n_o)
+    rho = best[2] if best[2] <= math.pi / 2 else best[2] - math.pi
+    return best[1], rho
+
+

@@ -1,0 +1,45 @@
+"""Scenes with exact ground truth: textures, the anti-aliased renderer, the experiments' sequences.
+
+* :mod:`.textures`: scikit-image photos, synthetic printed patterns, image
+  files, the Brodatz plates (read from ``../shared``, never copied);
+* :mod:`.render`: exact box-integral rendering of textured planes, camera effects;
+* :mod:`.scenes`: the paper's fixated approach and a free (non-fixating) camera;
+* :mod:`.conditions`: the benchmark's conditions rendered from them.
+"""
+
+from .render import CameraEffects, apply_effects, render_plane, to_uint8
+from .scenes import (
+    DEFAULT_CAMERA,
+    ApproachScene,
+    FreeCameraFrame,
+    FreeCameraScene,
+    RenderedScene,
+    SceneFrame,
+)
+from .textures import (
+    ISOTROPIC,
+    Texture,
+    brodatz_dir,
+    brodatz_names,
+    embedded_texture_names,
+    load_texture,
+)
+
+__all__ = [
+    "CameraEffects",
+    "apply_effects",
+    "render_plane",
+    "to_uint8",
+    "DEFAULT_CAMERA",
+    "ApproachScene",
+    "FreeCameraFrame",
+    "FreeCameraScene",
+    "RenderedScene",
+    "SceneFrame",
+    "ISOTROPIC",
+    "Texture",
+    "brodatz_dir",
+    "brodatz_names",
+    "embedded_texture_names",
+    "load_texture",
+]

@@ -1,0 +1,195 @@
+"""Exact, anti-aliased rendering of textured planes.
+
+Each pixel is the box integral, over the pixel's square, of the texture seen
+through the plane-to-image homography.  The integral is taken by
+``supersample x supersample`` sub-samples per pixel; each sub-sample reads the
+texture (bilinear) from the mip level whose texel matches the sub-sample's
+footprint, blending the two nearest levels (trilinear), so that the result does
+not alias when the texture is minified.  With the texture magnified (the usual
+case in the experiments) level 0 alone is read and the only approximation is
+the sub-sampling of the box integral.
+
+Optional camera effects (defocus blur, gain/offset, Gaussian noise) are
+applied afterwards by :func:`apply_effects`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from ..core.geometry import Camera, CameraPose, Plane, homography_image_from_plane
+from ..core.results import LoomingError
+from .textures import Texture
+
+__all__ = ["CameraEffects", "render_plane", "apply_effects", "texture_from_image_homography", "to_uint8"]
+
+_BORDER = {"reflect": cv2.BORDER_REFLECT, "wrap": cv2.BORDER_WRAP}
+
+
+@dataclass(frozen=True)
+class CameraEffects:
+    """Camera effects applied after rendering.
+
+    Attributes
+    ----------
+    blur_sigma_px : float
+        Gaussian defocus blur (standard deviation in pixels; 0 for none).
+    gain, offset : float
+        ``out = gain * in + offset`` on the 0..1 scale.
+    noise_sigma : float
+        Standard deviation of additive Gaussian noise on the 0..1 scale
+        (8 grey levels of 255 is ``8/255``).
+    clip : bool
+        Clip to 0..1 afterwards.
+    """
+
+    blur_sigma_px: float = 0.0
+    gain: float = 1.0
+    offset: float = 0.0
+    noise_sigma: float = 0.0
+    clip: bool = True
+
+
+def _pyramid(texture: Texture) -> list[np.ndarray]:
+    """Mip pyramid by 2 x 2 area averaging, cached on the texture object."""
+    cache = texture.__dict__.get("_mip")
+    if cache is not None:
+        return cache
+    levels = [texture.image]
+    while min(levels[-1].shape) >= 16:
+        prev = levels[-1]
+        h, w = prev.shape
+        levels.append(cv2.resize(prev, (max(1, w // 2), max(1, h // 2)), interpolation=cv2.INTER_AREA))
+    texture.__dict__["_mip"] = levels  # a cache, not part of the frozen value
+    return levels
+
+
+def texture_from_image_homography(camera: Camera, texture: Texture, plane: Plane, pose: CameraPose | None = None) -> np.ndarray:
+    """3 x 3 map from image pixels ``(x, y, 1)`` to texture pixels ``(u, v, 1)``.
+
+    Texture coordinate ``(s, t) = (0, 0)`` mm (the plane's origin) is the centre
+    of the texture image.
+    """
+    H = homography_image_from_plane(camera, plane, pose)
+    h, w = texture.image.shape
+    m = texture.mm_per_px
+    A = np.array([[1.0 / m, 0.0, (w - 1) / 2.0], [0.0, 1.0 / m, (h - 1) / 2.0], [0.0, 0.0, 1.0]])
+    return A @ np.linalg.inv(H)
+
+
+def render_plane(
+    camera: Camera,
+    texture: Texture,
+    plane: Plane,
+    pose: CameraPose | None = None,
+    supersample: int = 4,
+    roi: tuple[int, int, int, int] | None = None,
+    background: float = 0.5,
+    effects: CameraEffects | None = None,
+    rng: np.random.Generator | int | None = None,
+) -> np.ndarray:
+    """Render ``texture`` printed on ``plane`` as seen by ``camera`` at ``pose``.
+
+    Parameters
+    ----------
+    camera : Camera
+    texture : Texture
+    plane : Plane
+        World plane; texture coordinates in mm, origin at the texture centre.
+    pose : CameraPose, optional
+        Camera pose (identity: camera at the world origin looking along +z).
+    supersample : int
+        Sub-samples per pixel side (>= 1; 4 or more for the experiments).
+    roi : (x0, y0, x1, y1), optional
+        Render only this rectangle; the rest of the frame is ``background``.
+    background : float
+        Grey value where the ray misses the plane (or outside ``roi``).
+    effects : CameraEffects, optional
+        Blur, gain/offset and noise applied afterwards.
+    rng : Generator, int or None
+        Randomness for the noise.
+
+    Returns
+    -------
+    ndarray, float32 (height, width) on the scale 0..1.
+    """
+    if not isinstance(supersample, (int, np.integer)) or supersample < 1:
+        raise LoomingError(f"supersample must be an integer >= 1, got {supersample!r}")
+    G = texture_from_image_homography(camera, texture, plane, pose)
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, camera.width, camera.height)
+    x0, y0 = max(0, int(x0)), max(0, int(y0))
+    x1, y1 = min(camera.width, int(x1)), min(camera.height, int(y1))
+    out = np.full(camera.shape, background, dtype=np.float32)
+    if x1 <= x0 or y1 <= y0:
+        return out
+    s = int(supersample)
+    sub = (np.arange(s) + 0.5) / s - 0.5
+    xs = (np.arange(x0, x1)[:, None] + sub[None, :]).reshape(-1)
+    ys = (np.arange(y0, y1)[:, None] + sub[None, :]).reshape(-1)
+    X, Y = np.meshgrid(xs, ys)
+    den = G[2, 0] * X + G[2, 1] * Y + G[2, 2]
+    U = (G[0, 0] * X + G[0, 1] * Y + G[0, 2]) / den
+    V = (G[1, 0] * X + G[1, 1] * Y + G[1, 2]) / den
+    # Footprint of one sub-sample in texture pixels: sqrt of the Jacobian's area scale.
+    # d(u,v)/d(x,y) for a homography: |det J| = |det G| / den^3.
+    det_g = abs(np.linalg.det(G))
+    footprint = np.sqrt(det_g / np.abs(den) ** 3) / s
+    levels = _pyramid(texture)
+    lod = np.log2(np.maximum(footprint, 1e-12))
+    lod = np.clip(lod, 0.0, len(levels) - 1)
+    border = _BORDER[texture.border]
+    acc = np.zeros(X.shape, dtype=np.float32)
+    lo = np.floor(lod).astype(int)
+    frac = (lod - lo).astype(np.float32)
+    for k in range(int(lo.min()), int(min(lo.max() + 1, len(levels) - 1)) + 1):
+        wk = np.where(lo == k, 1.0 - frac, 0.0) + np.where(lo == k - 1, frac, 0.0)
+        if not np.any(wk > 0):
+            continue
+        scale = 2.0**k
+        mapx = ((U + 0.5) / scale - 0.5).astype(np.float32)
+        mapy = ((V + 0.5) / scale - 0.5).astype(np.float32)
+        sample = cv2.remap(levels[k], mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=border)
+        acc += wk.astype(np.float32) * sample
+    # Rays that do not meet the plane in front of the camera see the background.
+    hit = _rays_hit_plane(camera, plane, pose, X, Y)
+    acc = np.where(hit, acc, np.float32(background))
+    block = acc.reshape(y1 - y0, s, x1 - x0, s).mean(axis=(1, 3))
+    out[y0:y1, x0:x1] = block
+    if effects is not None:
+        out = apply_effects(out, effects, rng)
+    return out
+
+
+def _rays_hit_plane(camera: Camera, plane: Plane, pose: CameraPose | None, X: np.ndarray, Y: np.ndarray) -> np.ndarray:
+    pose = pose or CameraPose()
+    n_cam = pose.R_cam_from_world @ plane.normal
+    o_cam = pose.R_cam_from_world @ (plane.origin - pose.center_world)
+    dx = (X - camera.cx) / camera.focal_px
+    dy = (Y - camera.cy) / camera.focal_px
+    denom = n_cam[0] * dx + n_cam[1] * dy + n_cam[2]
+    num = float(n_cam @ o_cam)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = num / denom
+    return np.isfinite(lam) & (lam > 0)
+
+
+def apply_effects(img: np.ndarray, effects: CameraEffects, rng: np.random.Generator | int | None = None) -> np.ndarray:
+    """Defocus blur, then gain and offset, then Gaussian noise; clipped to 0..1."""
+    out = np.asarray(img, dtype=np.float32)
+    if effects.blur_sigma_px > 0:
+        out = cv2.GaussianBlur(out, (0, 0), sigmaX=float(effects.blur_sigma_px), borderType=cv2.BORDER_REFLECT)
+    out = out * np.float32(effects.gain) + np.float32(effects.offset)
+    if effects.noise_sigma > 0:
+        gen = np.random.default_rng(rng)
+        out = out + gen.normal(0.0, effects.noise_sigma, out.shape).astype(np.float32)
+    if effects.clip:
+        out = np.clip(out, 0.0, 1.0)
+    return out.astype(np.float32)
+
+
+def to_uint8(img: np.ndarray) -> np.ndarray:
+    """0..1 float image to uint8 (rounded, clipped)."""
+    return np.clip(np.rint(np.asarray(img) * 255.0), 0, 255).astype(np.uint8)

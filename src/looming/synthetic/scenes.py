@@ -1,0 +1,304 @@
+"""Rendered sequences with exact ground truth: the paper's fixated approach (section 4) and a free camera.
+
+:class:`ApproachScene`:
+
+A camera fixates a point on a flat textured surface and moves toward it along
+the line of sight from ``start_mm`` in ``step_mm`` steps, one frame per second
+(so looming is per step, as in the paper).  The surface has slant ``slant_deg``
+with tilt direction ``tilt_deg`` in the image; with
+``rotation_deg_per_step`` it also turns about its in-plane axis through the
+fixated point (perpendicular to the tilt), changing the slant by that much per
+step while the fixated point and the range stay as they are — the paper's
+fig. 14 experiment, whose slant rate came from an encoder.
+
+:class:`FreeCameraScene`: a camera without a fixating head approaching a
+textured plane while the point it started on drifts in the image, with the
+ground truth of that point: the sequences of the video tests and benchmarks.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from typing import Callable, Iterator
+
+import numpy as np
+
+from ..core.geometry import (
+    Camera,
+    CameraPose,
+    Plane,
+    looming_from_range_fn,
+    plane_from_slant_tilt,
+    range_along_ray_mm,
+    rotation_about_axis,
+    rotation_fixating,
+)
+from ..core.results import LoomingError
+from .render import CameraEffects, render_plane
+from .textures import Texture, load_texture
+
+__all__ = ["DEFAULT_CAMERA", "ApproachScene", "RenderedScene", "SceneFrame", "FreeCameraScene", "FreeCameraFrame"]
+
+DEFAULT_CAMERA = Camera(width=512, height=512, focal_px=800.0)
+
+
+@dataclass(frozen=True)
+class SceneFrame:
+    """One rendered frame with its ground truth.
+
+    ``looming_true_per_s`` is the instantaneous ``-(dR/dt)/R`` at ``t_s`` (eq. 1),
+    ``slant_rate_rad_s`` the true ``d(theta)/dt`` (what an encoder reports).
+    """
+
+    index: int
+    t_s: float
+    image: np.ndarray
+    range_mm: float
+    looming_true_per_s: float
+    slant_rad: float
+    tilt_rad: float
+    slant_rate_rad_s: float
+
+
+@dataclass(frozen=True)
+class ApproachScene:
+    """A fixated approach toward a textured plane.
+
+    Parameters
+    ----------
+    texture : str or Texture
+        Texture name or path (see :func:`looming.synthetic.textures.load_texture`).
+    slant_deg : float
+        Initial slant in degrees, in ``[0, 80]``.
+    tilt_deg : float
+        Tilt direction in the image (degrees from +x toward +y).
+    rotation_deg_per_step : float
+        Change of slant per step (degrees); the slant must stay in ``[0, 80]``.
+    start_mm, step_mm, end_mm : float
+        Ranges: from ``start_mm`` down to ``end_mm`` (inclusive when it falls on a step).
+    camera : Camera
+    window_px : int
+        Measuring window (the rendered region is the window plus ``margin_px``).
+    supersample : int
+        Renderer sub-samples per pixel side.
+    margin_px : int
+        Border rendered around the window (the rest of the frame is grey).
+    effects : CameraEffects, optional
+    frame_period_s : float
+    seed : int
+        Noise seed (with ``effects``).
+    """
+
+    texture: str | Texture
+    slant_deg: float = 0.0
+    tilt_deg: float = 90.0
+    rotation_deg_per_step: float = 0.0
+    start_mm: float = 1000.0
+    step_mm: float = 20.0
+    end_mm: float = 400.0
+    camera: Camera = DEFAULT_CAMERA
+    window_px: int = 200
+    supersample: int = 4
+    margin_px: int = 40
+    effects: CameraEffects | None = None
+    frame_period_s: float = 1.0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("start_mm", "step_mm", "end_mm", "frame_period_s"):
+            v = float(getattr(self, name))
+            if not math.isfinite(v) or v <= 0:
+                raise LoomingError(f"{name.replace('_', '-')} must be positive, got {v:g}")
+        if self.end_mm >= self.start_mm:
+            raise LoomingError(f"end-mm ({self.end_mm:g}) must be below start-mm ({self.start_mm:g})")
+        if self.window_px > min(self.camera.width, self.camera.height):
+            raise LoomingError(f"window of {self.window_px} px does not fit the {self.camera.width} x {self.camera.height} image")
+        last = self.slant_deg + self.rotation_deg_per_step * (self.n_frames - 1)
+        for s in (self.slant_deg, last):
+            if not 0 <= s <= 80:
+                raise LoomingError(f"slant must stay within 0..80 degrees over the sequence (reaches {s:g})")
+        if isinstance(self.texture, str):
+            object.__setattr__(self, "texture", load_texture(self.texture))
+
+    @property
+    def n_frames(self) -> int:
+        return int(math.floor((self.start_mm - self.end_mm) / self.step_mm + 1e-9)) + 1
+
+    @property
+    def speed_mm_per_s(self) -> float:
+        return self.step_mm / self.frame_period_s
+
+    def range_at(self, t_s: float) -> float:
+        """Range to the fixated point at time ``t_s`` (constant closing speed)."""
+        return self.start_mm - self.speed_mm_per_s * t_s
+
+    def slant_at(self, t_s: float) -> float:
+        return math.radians(self.slant_deg + self.rotation_deg_per_step * t_s / self.frame_period_s)
+
+    @property
+    def roi(self) -> tuple[int, int, int, int]:
+        half = self.window_px / 2 + self.margin_px
+        cx, cy = self.camera.principal_point
+        return (int(math.floor(cx - half)), int(math.floor(cy - half)), int(math.ceil(cx + half + 1)), int(math.ceil(cy + half + 1)))
+
+    def render(self, t_s: float, texture: Texture | None = None, rng: np.random.Generator | int | None = None) -> np.ndarray:
+        """The frame at time ``t_s`` (optionally with another texture, for dynamic textures)."""
+        plane = plane_from_slant_tilt(self.range_at(t_s), self.slant_at(t_s), math.radians(self.tilt_deg))
+        return render_plane(
+            self.camera, texture or self.texture, plane, supersample=self.supersample, roi=self.roi,
+            effects=self.effects, rng=rng,
+        )
+
+    def frames(self, texture_fn: Callable[[int], Texture] | None = None) -> Iterator[SceneFrame]:
+        """Render the sequence lazily, frame by frame."""
+        rng = np.random.default_rng(self.seed)
+        for k in range(self.n_frames):
+            t = k * self.frame_period_s
+            tex = texture_fn(k) if texture_fn is not None else None
+            img = self.render(t, tex, rng)
+            yield SceneFrame(
+                index=k, t_s=t, image=img, range_mm=self.range_at(t),
+                looming_true_per_s=looming_from_range_fn(self.range_at, t),
+                slant_rad=self.slant_at(t), tilt_rad=math.radians(self.tilt_deg) % math.pi,
+                slant_rate_rad_s=math.radians(self.rotation_deg_per_step) / self.frame_period_s,
+            )
+
+    def rendered(self) -> "RenderedScene":
+        """The sequence rendered once, to feed several methods the same frames."""
+        return RenderedScene(self)
+
+
+class RenderedScene:
+    """An :class:`ApproachScene` rendered once: ``frames()`` replays the same frames;
+    every other attribute is the scene's."""
+
+    def __init__(self, scene: ApproachScene) -> None:
+        self.scene = scene
+        self._frames = list(scene.frames())
+
+    def __getattr__(self, name: str):
+        return getattr(self.scene, name)
+
+    def frames(self) -> Iterator[SceneFrame]:
+        return iter(self._frames)
+
+
+@dataclass(frozen=True)
+class FreeCameraFrame:
+    """One rendered frame with the ground truth of the surface point ``P``.
+
+    ``point_xy`` is the true projection of ``P``; ``range_mm`` the range to
+    it; ``looming_true_per_s`` the instantaneous ``-(dR/dt)/R`` at ``t_s``
+    (eq. 1 of the paper), of the range along the ray through ``point_xy``.
+    """
+
+    index: int
+    t_s: float
+    image: np.ndarray = field(repr=False)
+    point_xy: tuple[float, float]
+    range_mm: float
+    looming_true_per_s: float
+    pose: CameraPose = field(repr=False)
+
+
+@dataclass(frozen=True)
+class FreeCameraScene:
+    """A camera without a fixating head approaching a textured plane.
+
+    The camera starts at the world origin looking along +z at the surface
+    point ``P = (0, 0, start_mm)``.  It moves ``step_mm`` per frame (1 s) in
+    a direction ``heading_deg`` away from ``P`` (towards ``drift_dir_deg`` in
+    the image; the point then drifts outwards as the camera approaches) and
+    yaws linearly to ``yaw_deg`` (about its own y axis) and rolls linearly to
+    ``roll_deg`` (about its optical axis) by the last frame.  ``effects`` are
+    applied to every frame, with the gain multiplied by
+    ``1 + gain_flicker sin(k)`` in frame ``k`` (exposure changing from frame
+    to frame).
+    With ``fixate=True`` the camera instead turns each frame so that ``P``
+    sits exactly on the principal point: the perfect gimbal, for comparison.
+
+    The plane passes through ``P`` with ``slant_deg``/``tilt_deg`` relative
+    to the initial line of sight (:func:`looming.core.geometry.plane_from_slant_tilt`).
+
+    ``roi_px`` renders only a square of that side around the true projection
+    (None: the whole frame).
+    """
+
+    texture: str | Texture = "blobs"
+    slant_deg: float = 0.0
+    tilt_deg: float = 90.0
+    heading_deg: float = 0.0
+    drift_dir_deg: float = 0.0
+    yaw_deg: float = 0.0
+    roll_deg: float = 0.0
+    gain_flicker: float = 0.0
+    fixate: bool = False
+    start_mm: float = 1000.0
+    step_mm: float = 20.0
+    end_mm: float = 400.0
+    camera: Camera = Camera(512, 512, 800.0)
+    supersample: int = 4
+    roi_px: int | None = None
+    effects: CameraEffects | None = None
+    seed: int = 0
+
+    @property
+    def n_frames(self) -> int:
+        return int(round((self.start_mm - self.end_mm) / self.step_mm)) + 1
+
+    @property
+    def plane(self) -> Plane:
+        return plane_from_slant_tilt(self.start_mm, math.radians(self.slant_deg), math.radians(self.tilt_deg))
+
+    @property
+    def point_world(self) -> np.ndarray:
+        return np.array([0.0, 0.0, self.start_mm])
+
+    def _heading(self) -> np.ndarray:
+        a, d = math.radians(self.heading_deg), math.radians(self.drift_dir_deg)
+        # moving away from P towards -d in the image makes P drift towards +d
+        return np.array([-math.sin(a) * math.cos(d), -math.sin(a) * math.sin(d), math.cos(a)])
+
+    def pose_at(self, t_s: float) -> CameraPose:
+        c = self._heading() * self.step_mm * t_s
+        T = max(self.n_frames - 1, 1)
+        R = rotation_about_axis((0.0, 1.0, 0.0), math.radians(self.yaw_deg) * t_s / T).T
+        if self.roll_deg:
+            R = rotation_about_axis((0.0, 0.0, 1.0), math.radians(self.roll_deg) * t_s / T) @ R
+        pose = CameraPose(R_cam_from_world=R, center_world=c)
+        if self.fixate:
+            xy = self.camera.project(pose.cam_from_world(self.point_world))[0]
+            pose = CameraPose(R_cam_from_world=rotation_fixating(self.camera, xy) @ R, center_world=c)
+        return pose
+
+    def point_xy_at(self, t_s: float) -> tuple[float, float]:
+        xy = self.camera.project(self.pose_at(t_s).cam_from_world(self.point_world))[0]
+        return (float(xy[0]), float(xy[1]))
+
+    def range_at(self, t_s: float) -> float:
+        """Range to ``P`` along the ray through its true projection."""
+        return range_along_ray_mm(self.camera, self.plane, self.pose_at(t_s), self.point_xy_at(t_s))
+
+    def _texture(self) -> Texture:
+        return self.texture if isinstance(self.texture, Texture) else load_texture(self.texture)
+
+    def frames(self) -> Iterator[FreeCameraFrame]:
+        tex, plane, cam = self._texture(), self.plane, self.camera
+        rng = np.random.default_rng(self.seed)
+        for k in range(self.n_frames):
+            t = float(k)
+            pose = self.pose_at(t)
+            xy = self.point_xy_at(t)
+            roi = None
+            if self.roi_px is not None:
+                h = self.roi_px // 2
+                roi = (int(xy[0]) - h, int(xy[1]) - h, int(xy[0]) + h, int(xy[1]) + h)
+            fx = self.effects
+            if self.gain_flicker:
+                fx = replace(fx or CameraEffects(), gain=(fx or CameraEffects()).gain * (1.0 + self.gain_flicker * math.sin(k)))
+            img = render_plane(cam, tex, plane, pose, supersample=self.supersample, roi=roi, effects=fx, rng=rng)
+            yield FreeCameraFrame(
+                index=k, t_s=t, image=img, point_xy=xy, range_mm=self.range_at(t),
+                looming_true_per_s=looming_from_range_fn(self.range_at, t), pose=pose,
+            )

@@ -1,0 +1,224 @@
+"""Frame sources for ``looming estimate``, streaming one frame at a time.
+
+:func:`open_source` opens a video file, a folder or glob of images (sorted by
+name, numbers in names compared as numbers), or a camera index.  Each source
+yields :class:`Frame` values; nothing but the current frame is held in
+memory.  Frames keep their type: grey, colour (converted to RGB order) and
+16-bit images all pass to :func:`looming.core.image.to_gray_float`.
+"""
+
+from __future__ import annotations
+
+import glob as _glob
+import math
+import re
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import cv2
+import numpy as np
+
+from ..core.results import LoomingError
+
+__all__ = ["IMAGE_SUFFIXES", "Frame", "ImageSequenceSource", "VideoFileSource", "CameraSource", "open_source", "quiet_opencv"]
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm", ".pnm", ".webp")
+
+
+def quiet_opencv() -> None:
+    """Silence OpenCV's own warnings (they go straight to file descriptor 2)."""
+    try:
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
+    except AttributeError:  # pragma: no cover - older builds
+        pass
+
+
+
+
+@dataclass(frozen=True)
+class Frame:
+    """One frame of a source: ``image`` as read (grey, RGB or RGBA; uint8, uint16 or float)."""
+
+    index: int
+    t_s: float
+    image: np.ndarray = field(repr=False)
+    name: str = ""
+
+
+def _to_rgb(img: np.ndarray) -> np.ndarray:
+    if img.ndim == 3 and img.shape[2] == 3:
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+    if img.ndim == 3 and img.shape[2] == 4:
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2RGBA)
+    if img.ndim == 3 and img.shape[2] == 1:
+        return img[..., 0]
+    return img
+
+
+def _natural_key(path: Path) -> list:
+    return [int(t) if t.isdigit() else t.lower() for t in re.split(r"(\d+)", path.name)]
+
+
+class ImageSequenceSource:
+    """Images of a folder or a glob pattern, in name order, at ``fps`` frames per second.
+
+    Raises
+    ------
+    LoomingError
+        When no image matches, an image cannot be read, or an image's size
+        differs from the first one's (at that frame: the frames before it have
+        been processed).
+    """
+
+    def __init__(self, spec: str, fps: float = 1.0) -> None:
+        _check_fps(fps)
+        p = Path(spec)
+        if p.is_dir():
+            paths = [q for q in p.iterdir() if q.is_file() and q.suffix.lower() in IMAGE_SUFFIXES]
+            where = f"folder {spec}"
+        else:
+            paths = [Path(q) for q in _glob.glob(spec) if Path(q).is_file()]
+            where = f"pattern {spec}"
+        if not paths:
+            raise LoomingError(f"no images ({', '.join(IMAGE_SUFFIXES[:4])} ...) in {where}")
+        self.paths = sorted(paths, key=_natural_key)
+        self.fps = float(fps)
+        self.description = where
+        first = self._read(self.paths[0])
+        self.height, self.width = first.shape[:2]
+        self._first = first
+
+    def __len__(self) -> int:
+        return len(self.paths)
+
+    @staticmethod
+    def _read(path: Path) -> np.ndarray:
+        quiet_opencv()
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        if img is None or img.size == 0:
+            raise LoomingError(f"cannot read image {path} (not an image, or corrupt)")
+        return _to_rgb(img)
+
+    def __iter__(self) -> Iterator[Frame]:
+        for i, path in enumerate(self.paths):
+            img = self._first if i == 0 else self._read(path)
+            if img.shape[:2] != (self.height, self.width):
+                raise LoomingError(
+                    f"image {path.name} is {img.shape[1]} x {img.shape[0]} but the first image is {self.width} x {self.height}"
+                )
+            yield Frame(index=i, t_s=i / self.fps, image=img, name=path.name)
+        self._first = None
+
+    def close(self) -> None:
+        self._first = None
+
+
+class _CaptureSource:
+    """Frames of an open ``cv2.VideoCapture``; the first frame is read at once, so a source
+    that opens but gives nothing fails at open with ``empty_message``."""
+
+    def __init__(self, cap: "cv2.VideoCapture", empty_message: str) -> None:
+        ok, first = cap.read()
+        if not ok or first is None:
+            cap.release()
+            raise LoomingError(empty_message)
+        self._cap, self._first = cap, _to_rgb(first)
+        self.height, self.width = first.shape[:2]
+
+    def _time(self, index: int) -> float:
+        raise NotImplementedError
+
+    def __iter__(self) -> Iterator[Frame]:
+        i, img = 0, self._first
+        self._first = None
+        while img is not None:
+            if img.shape[:2] != (self.height, self.width):
+                raise LoomingError(f"frame {i} is {img.shape[1]} x {img.shape[0]} but the first is {self.width} x {self.height}")
+            yield Frame(index=i, t_s=self._time(i), image=img, name=str(i))
+            ok, nxt = self._cap.read()
+            img = _to_rgb(nxt) if ok and nxt is not None else None
+            i += 1
+        self.close()
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+
+class VideoFileSource(_CaptureSource):
+    """Frames of a video file, timed by the container's frame rate (or ``fps`` when given)."""
+
+    def __init__(self, path: str, fps: float | None = None) -> None:
+        p = Path(path)
+        if not p.is_file():
+            raise LoomingError(f"no such video file: {path}")
+        if p.stat().st_size == 0:
+            raise LoomingError(f"video file {path} is empty")
+        quiet_opencv()
+        cap = cv2.VideoCapture(str(p))
+        if not cap.isOpened():
+            raise LoomingError(f"cannot open video {path} (not a video, corrupt, or an unsupported codec)")
+        super().__init__(cap, f"video {path} holds no readable frames")
+        if fps is None:
+            fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+            if not math.isfinite(fps) or fps <= 0:
+                self.close()
+                raise LoomingError(f"video {path} does not state its frame rate; give --fps")
+        _check_fps(fps)
+        self.fps = float(fps)
+        n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        self._count = n if n > 0 else None
+        self.description = f"video {path}"
+
+    def __len__(self) -> int:
+        """Frame count stated by the container (0 when unknown)."""
+        return self._count or 0
+
+    def _time(self, index: int) -> float:
+        return index / self.fps
+
+
+class CameraSource(_CaptureSource):
+    """Live frames of camera ``index``, timed by the monotonic clock from the first frame."""
+
+    def __init__(self, index: int) -> None:
+        quiet_opencv()
+        cap = cv2.VideoCapture(int(index))
+        if not cap.isOpened():
+            raise LoomingError(f"cannot open camera {index}")
+        super().__init__(cap, f"camera {index} opened but gives no frames")
+        self._t0 = time.monotonic()
+        self.fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0) or None
+        self.description = f"camera {index}"
+
+    def _time(self, index: int) -> float:
+        return 0.0 if index == 0 else time.monotonic() - self._t0
+
+
+def _check_fps(fps: float) -> None:
+    if not isinstance(fps, (int, float)) or not math.isfinite(fps) or fps <= 0:
+        raise LoomingError(f"fps must be a positive number, got {fps!r}")
+
+
+def open_source(spec: str, fps: float | None = None) -> ImageSequenceSource | VideoFileSource | CameraSource:
+    """Open ``spec``: a camera index (``"0"``), a folder, a glob pattern, a video file or one image.
+
+    ``fps`` times image sequences (default 1 frame per second) and overrides
+    the frame rate of a video file.
+    """
+    spec = str(spec)
+    if re.fullmatch(r"\d+", spec) and not Path(spec).exists():
+        return CameraSource(int(spec))
+    p = Path(spec)
+    if p.is_dir() or (any(c in spec for c in "*?[") and not p.exists()):
+        return ImageSequenceSource(spec, fps if fps is not None else 1.0)
+    if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES:
+        return ImageSequenceSource(spec, fps if fps is not None else 1.0)
+    if not p.exists():
+        raise LoomingError(f"no such file, folder or camera: {spec}")
+    return VideoFileSource(spec, fps)
+
+
