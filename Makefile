@@ -31,8 +31,10 @@ venv deps: $(VENV)/.stamp-py
 demo: $(VENV)/.stamp-py
 	$(VENV)/bin/looming demo --out results
 
+# Two workers (the machine's two cores); BLAS single-threaded in each, so that the
+# workers do not fight over the cores (tiny matrices gain nothing from threads).
 test: $(VENV)/.stamp-py
-	$(PY) -m pytest -q tests
+	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n 2 tests
 
 bench: $(VENV)/.stamp-py
 	$(VENV)/bin/looming bench --out results/bench

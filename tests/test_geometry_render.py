@@ -108,7 +108,7 @@ def test_roi_and_effects():
         render_plane(cam, tex, plane, supersample=0)
 
 
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 
@@ -125,8 +125,11 @@ def test_off_axis_density_law(range_mm, slant_deg, tilt_deg, dx, dy):
     checked against the homography's Jacobian at any pixel (fronto-parallel: the same everywhere)."""
     cam = Camera(512, 512, 800.0)
     plane = plane_from_slant_tilt(range_mm, np.radians(slant_deg), np.radians(tilt_deg))
-    H = homography_image_from_plane(cam, plane)
     xy = (cam.cx + dx, cam.cy + dy)
+    # The law is about rays that meet the plane in front of the camera; near grazing
+    # (cos theta' -> 0) the image of a patch is infinite and there is nothing to compare.
+    assume(float(plane.normal @ cam.ray_cam(xy)) > 0.05)
+    H = homography_image_from_plane(cam, plane)
     R = range_along_ray_mm(cam, plane, xy=xy)
     theta_p = slant_at_ray_rad(cam, plane, xy=xy)
     # Jacobian of the image-from-plane map at the plane point seen at xy

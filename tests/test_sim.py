@@ -223,6 +223,6 @@ def test_core_does_not_import_mujoco_and_sim_does_not_import_the_cli():
 def test_demo_episode_writes_its_top_view(tmp_path):
     from looming.sim import run_demo_episode
 
-    d = run_demo_episode(tmp_path)
+    d = run_demo_episode(tmp_path, time_limit_s=3.0)  # the plumbing; `make demo` flies the whole course
     assert (tmp_path / "sim_topview.png").stat().st_size > 1000 and d["plot"].endswith("sim_topview.png")
     assert d["perception"] == "measured" and d["outcome"] in ("goal", "collision", "timeout")

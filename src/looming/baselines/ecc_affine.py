@@ -27,6 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..core.results import LoomingError
 from .common import ScaleStep, ScaleStepMethod, central_window, pyramid
 
 __all__ = ["EccAffineConfig", "ecc_log_scale", "EccAffineMethod"]
@@ -103,7 +104,7 @@ def ecc_log_scale(prev_patch: np.ndarray, cur_patch: np.ndarray, window_px: int,
         ``log_scale = ln sqrt(det A)``; ``extras`` hold the warp and the correlation.
     """
     if prev_patch.shape != cur_patch.shape or prev_patch.ndim != 2:
-        raise ValueError(f"patches must be equal 2-D arrays, got {prev_patch.shape} and {cur_patch.shape}")
+        raise LoomingError(f"patches must be equal 2-D arrays, got {prev_patch.shape} and {cur_patch.shape}")
     if config.gauss_filt_size > 1:
         # Smooth the whole patches here rather than inside ECC: ECC would smooth the
         # cropped template with a mirrored border, unlike the newer frame, which

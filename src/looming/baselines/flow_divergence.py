@@ -31,6 +31,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..core.results import LoomingError
+from ..core.validate import check_choice
 from .common import ScaleStep, ScaleStepMethod
 
 __all__ = ["FlowDivergenceConfig", "affine_fit_to_flow", "flow_divergence_log_scale", "FlowDivergenceMethod"]
@@ -70,6 +72,10 @@ class FlowDivergenceConfig:
     min_contrast: float = 0.01
     margin_px: int = 16
     scheme: str = "constant_speed"
+
+    def __post_init__(self) -> None:
+        check_choice("preset", self.preset, tuple(_PRESETS))
+        check_choice("scale_from", self.scale_from, ("divergence", "det"))
 
 
 def affine_fit_to_flow(flow: np.ndarray, center_xy: tuple[float, float], mask: np.ndarray | None = None, robust_iterations: int = 0) -> tuple[np.ndarray, np.ndarray, float]:
@@ -132,9 +138,7 @@ def flow_divergence_log_scale(prev_patch: np.ndarray, cur_patch: np.ndarray, win
         A flow object to reuse (created from ``config.preset`` when None).
     """
     if prev_patch.shape != cur_patch.shape or prev_patch.ndim != 2:
-        raise ValueError(f"patches must be equal 2-D arrays, got {prev_patch.shape} and {cur_patch.shape}")
-    if config.scale_from not in ("divergence", "det"):
-        raise ValueError(f"scale_from must be 'divergence' or 'det', got {config.scale_from!r}")
+        raise LoomingError(f"patches must be equal 2-D arrays, got {prev_patch.shape} and {cur_patch.shape}")
     n = prev_patch.shape[0]
     m = (n - window_px) // 2
     inner = prev_patch[m : m + window_px, m : m + window_px]
@@ -182,10 +186,6 @@ class FlowDivergenceMethod(ScaleStepMethod):
 
     def __init__(self, camera, window_px, config=None, **options):  # noqa: ANN001
         super().__init__(camera, window_px, config, **options)
-        if self.config.preset not in _PRESETS:
-            from ..core.results import LoomingError
-
-            raise LoomingError(f"preset must be one of {', '.join(_PRESETS)}, got {self.config.preset!r}")
         self._dis = cv2.DISOpticalFlow_create(_PRESETS[self.config.preset])
 
     def measure(self, prev_state: np.ndarray, cur_state: np.ndarray) -> ScaleStep:

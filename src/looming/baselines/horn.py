@@ -47,6 +47,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from ..core.results import LoomingError
+from ..core.validate import check_choice
 from .common import ScaleStep, ScaleStepMethod, central_window, pyramid
 
 __all__ = ["MODELS", "HornConfig", "horn_log_scale", "HornMethod"]
@@ -105,6 +107,9 @@ class HornConfig:
     margin_px: int = 16
     scheme: str = "constant_speed"
     focal_px: float | None = None
+
+    def __post_init__(self) -> None:
+        check_choice("model", self.model, MODELS)
 
 
 def _centred_grid(n: int, level: int, c0: float) -> tuple[np.ndarray, np.ndarray]:
@@ -221,9 +226,8 @@ def horn_log_scale(prev_patch: np.ndarray, cur_patch: np.ndarray, window_px: int
         ``config.focal_px`` is set and the model is planar.
     """
     if prev_patch.shape != cur_patch.shape or prev_patch.ndim != 2 or prev_patch.shape[0] != prev_patch.shape[1]:
-        raise ValueError(f"patches must be equal squares, got {prev_patch.shape} and {cur_patch.shape}")
-    if config.model not in MODELS:
-        raise ValueError(f"model must be one of {', '.join(MODELS)}, got {config.model!r}")
+        raise LoomingError(f"patches must be equal squares, got {prev_patch.shape} and {cur_patch.shape}")
+    check_choice("model", config.model, MODELS)
     if config.blur_sigma_px > 0:
         prev_patch = cv2.GaussianBlur(prev_patch, (0, 0), config.blur_sigma_px)
         cur_patch = cv2.GaussianBlur(cur_patch, (0, 0), config.blur_sigma_px)
@@ -285,10 +289,6 @@ class HornMethod(ScaleStepMethod):
 
     def __init__(self, camera, window_px, config=None, **options):  # noqa: ANN001
         super().__init__(camera, window_px, config, **options)
-        if self.config.model not in MODELS:
-            from ..core.results import LoomingError
-
-            raise LoomingError(f"method 'horn': model must be one of {', '.join(MODELS)}, got {self.config.model!r}")
         if self.config.focal_px is None:
             from dataclasses import replace
 

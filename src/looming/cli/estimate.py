@@ -89,7 +89,7 @@ def estimate(
         open_source,
         process_stream,
         result_document,
-        summarise_records,
+        summarize_records,
         write_result_json,
     )
     from ..video.plots import write_plot
@@ -157,7 +157,7 @@ def estimate(
     finally:
         src.close()
     if not as_json:
-        s = summarise_records(records)
+        s = summarize_records(records)
         med = s["median_looming_per_s"]
         med_txt = f"median looming {med:.4f} /s (time to contact {1 / med:.1f} s)" if med and med > 0 else "no positive median looming"
         typer.echo(f"{s['frames']} frames, {100 * s['valid_fraction']:.0f}% valid, {med_txt} [{est.method_name}]")

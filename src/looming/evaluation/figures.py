@@ -125,7 +125,8 @@ def plot_bench(rows: Sequence["BenchRow"], path: str | os.PathLike[str]) -> Path
         ax.axis("off")
     handles = [plt.Line2D([], [], marker="o", linestyle="", color=colours[m], markeredgecolor="k", label=m) for m in methods]
     fig.legend(handles=handles, loc="lower center", ncol=min(len(methods), 6), frameon=False)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    # a fixed layout (tight_layout measures every log-axis tick label: seconds per figure)
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.1 + 0.04 / nrow, top=0.94, wspace=0.28, hspace=0.42)
     return _save(fig, path, tight=False)
 
 

@@ -84,7 +84,7 @@ class LoomingAvoidanceEnv(gym.Env):
         if n_obstacles is not None:
             cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, n_obstacles=n_obstacles))
         if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+            raise LoomingError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.config = cfg
         self.include_image = bool(include_image)
         self.max_tracks = int(max_tracks)

@@ -87,14 +87,19 @@ def record_episode(
     return res
 
 
-def run_demo_episode(out_dir: str | Path, seed: int = 3, n_obstacles: int = 5, method: str | None = None) -> dict[str, Any]:
+def run_demo_episode(
+    out_dir: str | Path, seed: int = 3, n_obstacles: int = 5, method: str | None = None, time_limit_s: float | None = None
+) -> dict[str, Any]:
     """One short seeded episode with measured perception; writes ``sim_topview.png``
     into ``out_dir`` and returns its metrics (with ``"plot"``: the PNG's path).
 
-    Takes about 10 to 30 s on two cores (software rendering).
+    Takes about 10 to 30 s on two cores (software rendering); ``time_limit_s``
+    cuts it short (the episode then ends as a timeout).
     """
     out = ensure_dir(out_dir)
     cfg = SimConfig(perception=PerceptionConfig(mode="measured", method=method))
+    if time_limit_s is not None:
+        cfg = dataclasses.replace(cfg, time_limit_s=float(time_limit_s))
     cfg = dataclasses.replace(cfg, world=dataclasses.replace(cfg.world, n_obstacles=n_obstacles))
     plot = out / "sim_topview.png"
     r = record_episode(cfg, seed=seed, plot_path=plot)

@@ -173,32 +173,38 @@ def redraw_discs(
     keep = np.ones(len(c), bool)
     keep[moving] = False
     tree = cKDTree(c[keep], boxsize=size_px)
-    placed: list[np.ndarray] = []
+    placed = np.empty((max(n_move, 1), 2))
+    n_placed = 0
 
     def clearance_to_placed(p: np.ndarray) -> np.ndarray:
-        if not placed:
+        if n_placed == 0:
             return np.full(len(p), np.inf)
-        d = np.abs(p[:, None, :] - np.array(placed)[None, :, :])
+        d = np.abs(p[:, None, :] - placed[None, :n_placed, :])
         d = np.minimum(d, size_px - d)
         return np.sqrt(np.min(np.sum(d * d, axis=2), axis=1))
 
+    chunk = 64
     for i in moving:
         cand = rng.uniform(0.0, size_px, size=(tries, 2))
-        d_fixed, _ = tree.query(cand, k=1)
-        free = np.nonzero(d_fixed >= min_dist_px)[0]  # free of the discs that stay
+        # the first candidate free of both the discs that stay and those put back so far,
+        # looked for a chunk at a time (the same one a search of all candidates at once finds)
         found = None
-        for k in range(0, free.size, 64):
-            part = free[k : k + 64]
-            ok = part[clearance_to_placed(cand[part]) >= min_dist_px]
-            if ok.size:
-                found = ok[0]
-                break
+        for k in range(0, tries, chunk):
+            d_fixed, _ = tree.query(cand[k : k + chunk], k=1)
+            part = k + np.nonzero(d_fixed >= min_dist_px)[0]
+            if part.size:
+                ok = part[clearance_to_placed(cand[part]) >= min_dist_px]
+                if ok.size:
+                    found = ok[0]
+                    break
         if found is not None:
             c[i] = cand[found]
         elif clearance_to_placed(c[i][None, :])[0] < min_dist_px:
             # no free place and the old one taken: the roomiest candidate
+            d_fixed, _ = tree.query(cand, k=1)
             c[i] = cand[int(np.argmax(np.minimum(d_fixed, clearance_to_placed(cand))))]
-        placed.append(c[i].copy())
+        placed[n_placed] = c[i]
+        n_placed += 1
     return c
 
 

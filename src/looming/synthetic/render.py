@@ -136,31 +136,53 @@ def render_plane(
     # Footprint of one sub-sample in texture pixels: sqrt of the Jacobian's area scale.
     # d(u,v)/d(x,y) for a homography: |det J| = |det G| / den^3.
     det_g = abs(np.linalg.det(G))
-    footprint = np.sqrt(det_g / np.abs(den) ** 3) / s
     levels = _pyramid(texture)
-    lod = np.log2(np.maximum(footprint, 1e-12))
-    lod = np.clip(lod, 0.0, len(levels) - 1)
     border = _BORDER[texture.border]
-    acc = np.zeros(X.shape, dtype=np.float32)
-    lo = np.floor(lod).astype(int)
-    frac = (lod - lo).astype(np.float32)
-    for k in range(int(lo.min()), int(min(lo.max() + 1, len(levels) - 1)) + 1):
-        wk = np.where(lo == k, 1.0 - frac, 0.0) + np.where(lo == k - 1, frac, 0.0)
-        if not np.any(wk > 0):
-            continue
-        scale = 2.0**k
-        mapx = ((U + 0.5) / scale - 0.5).astype(np.float32)
-        mapy = ((V + 0.5) / scale - 0.5).astype(np.float32)
-        sample = cv2.remap(levels[k], mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=border)
-        acc += wk.astype(np.float32) * sample
+    # den is linear in (x, y): its extremes over the rectangle are at the corners.
+    den_corners = np.array([G[2, 0] * x + G[2, 1] * y + G[2, 2] for x in (xs[0], xs[-1]) for y in (ys[0], ys[-1])])
+    same_sign = bool(np.all(den_corners > 0) or np.all(den_corners < 0))
+    if same_sign and np.sqrt(det_g / np.abs(den_corners).min() ** 3) / s <= 1.0:
+        # the texture is magnified everywhere: level 0 alone, with weight 1 (what the blend below gives)
+        mapx = ((U + 0.5) / 1.0 - 0.5).astype(np.float32)
+        mapy = ((V + 0.5) / 1.0 - 0.5).astype(np.float32)
+        acc = cv2.remap(levels[0], mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=border)
+    else:
+        footprint = np.sqrt(det_g / np.abs(den) ** 3) / s
+        lod = np.log2(np.maximum(footprint, 1e-12))
+        lod = np.clip(lod, 0.0, len(levels) - 1)
+        acc = np.zeros(X.shape, dtype=np.float32)
+        lo = np.floor(lod).astype(int)
+        frac = (lod - lo).astype(np.float32)
+        for k in range(int(lo.min()), int(min(lo.max() + 1, len(levels) - 1)) + 1):
+            wk = np.where(lo == k, 1.0 - frac, 0.0) + np.where(lo == k - 1, frac, 0.0)
+            if not np.any(wk > 0):
+                continue
+            scale = 2.0**k
+            mapx = ((U + 0.5) / scale - 0.5).astype(np.float32)
+            mapy = ((V + 0.5) / scale - 0.5).astype(np.float32)
+            sample = cv2.remap(levels[k], mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=border)
+            acc += wk.astype(np.float32) * sample
     # Rays that do not meet the plane in front of the camera see the background.
-    hit = _rays_hit_plane(camera, plane, pose, X, Y)
-    acc = np.where(hit, acc, np.float32(background))
+    if not _all_rays_hit_plane(camera, plane, pose, xs, ys):
+        hit = _rays_hit_plane(camera, plane, pose, X, Y)
+        acc = np.where(hit, acc, np.float32(background))
     block = acc.reshape(y1 - y0, s, x1 - x0, s).mean(axis=(1, 3))
     out[y0:y1, x0:x1] = block
     if effects is not None:
         out = apply_effects(out, effects, rng)
     return out
+
+
+def _all_rays_hit_plane(camera: Camera, plane: Plane, pose: CameraPose | None, xs: np.ndarray, ys: np.ndarray) -> bool:
+    """Whether every ray through the grid ``xs x ys`` meets the plane in front of the camera
+    (the ray parameter's denominator is linear in x and y: the corners decide)."""
+    pose = pose or CameraPose()
+    n_cam = pose.R_cam_from_world @ plane.normal
+    o_cam = pose.R_cam_from_world @ (plane.origin - pose.center_world)
+    num = float(n_cam @ o_cam)
+    den = np.array([n_cam[0] * (x - camera.cx) / camera.focal_px + n_cam[1] * (y - camera.cy) / camera.focal_px + n_cam[2]
+                    for x in (xs[0], xs[-1]) for y in (ys[0], ys[-1])])
+    return bool(num != 0 and np.all(den * num > 0))
 
 
 def _rays_hit_plane(camera: Camera, plane: Plane, pose: CameraPose | None, X: np.ndarray, Y: np.ndarray) -> np.ndarray:

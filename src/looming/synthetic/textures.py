@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from ..core.results import LoomingError
@@ -140,7 +141,8 @@ def draw_discs(size_px: int, centres: np.ndarray, radius_px: float, supersample:
         inside = (px - cx) ** 2 + (py - cy) ** 2 <= radius_px**2
         ys, xs = (y0 + yy[inside]) % (size_px * s), (x0 + xx[inside]) % (size_px * s)
         big[ys, xs] = 0.0
-    return big.reshape(size_px, s, size_px, s).mean(axis=(1, 3))
+    # the mean of each s x s block (exact: sums of 0s and 1s over 1/s^2), as OpenCV's area resize
+    return cv2.resize(big, (size_px, size_px), interpolation=cv2.INTER_AREA)
 
 
 def make_blobs(

@@ -13,7 +13,7 @@ Nothing here imports the command line; matplotlib only when a plot is drawn.
 
 from .estimator import VideoLoomingEstimator
 from .pipeline import process_stream, window_quad
-from .records import CSV_FIELDS, frame_record, result_document, summarise_records
+from .records import CSV_FIELDS, frame_record, result_document, summarize_records
 from .sources import (
     IMAGE_SUFFIXES,
     CameraSource,
@@ -51,7 +51,7 @@ __all__ = [
     "CSV_FIELDS",
     "frame_record",
     "result_document",
-    "summarise_records",
+    "summarize_records",
     "IMAGE_SUFFIXES",
     "CameraSource",
     "Frame",

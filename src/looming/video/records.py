@@ -9,7 +9,7 @@ import numpy as np
 
 from ..core.results import LoomingEstimate, finite_or_none
 
-__all__ = ["CSV_FIELDS", "frame_record", "summarise_records", "result_document"]
+__all__ = ["CSV_FIELDS", "frame_record", "summarize_records", "result_document"]
 
 CSV_FIELDS = ("index", "t_s", "looming_per_s", "ttc_s", "slant_deg", "fixation_x", "fixation_y", "valid", "reason")
 
@@ -29,7 +29,7 @@ def frame_record(index: int, estimate: LoomingEstimate) -> dict[str, Any]:
     }
 
 
-def summarise_records(records: list[dict[str, Any]]) -> dict[str, Any]:
+def summarize_records(records: list[dict[str, Any]]) -> dict[str, Any]:
     """``{"frames", "valid_fraction", "median_looming_per_s"}`` of the frame records."""
     n = len(records)
     vals = [r["looming_per_s"] for r in records if r["valid"] and r["looming_per_s"] is not None]
@@ -42,6 +42,6 @@ def summarise_records(records: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def result_document(records: list[dict[str, Any]], meta: dict[str, Any] | None = None) -> dict[str, Any]:
-    return {"frames": records, "summary": {**summarise_records(records), **(meta or {})}}
+    return {"frames": records, "summary": {**summarize_records(records), **(meta or {})}}
 
 

@@ -1,0 +1,5 @@
+"""``python -m looming``: the command line."""
+
+from .cli import entry
+
+entry()
