@@ -8,7 +8,7 @@ DEB_PACKAGES := libegl1 libegl-mesa0 libgl1-mesa-dri libosmesa6
 export MUJOCO_GL ?= egl
 export PYOPENGL_PLATFORM ?= egl
 
-.PHONY: demo test deps venv clean bench
+.PHONY: demo test deps venv clean bench docs-figures
 
 $(VENV)/.stamp-deb:
 	@mkdir -p $(VENV)
@@ -38,6 +38,10 @@ test: $(VENV)/.stamp-py
 
 bench: $(VENV)/.stamp-py
 	$(VENV)/bin/looming bench --out results/bench
+
+# Every figure the README and docs show, and the numbers they quote (docs/figures.json); about an hour.
+docs-figures: $(VENV)/.stamp-py
+	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/docs_figures.py
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info

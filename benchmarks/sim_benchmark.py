@@ -27,7 +27,7 @@ from pathlib import Path
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 from looming.sim import PerceptionConfig, SimConfig  # noqa: E402
-from looming.sim.runs import run_episodes  # noqa: E402
+from looming.sim.runs import batch_summary, run_episodes  # noqa: E402
 
 TARGETS = {"none": ("collision_rate", 0.60), "oracle": ("success_rate", 0.98), "measured": ("success_rate", 0.95)}
 
@@ -52,12 +52,9 @@ def main(argv: list[str] | None = None) -> int:
             base = SimConfig(perception=PerceptionConfig(mode=mode, method=a.method))
             base = dataclasses.replace(base, world=dataclasses.replace(base.world, moving=moving))
             t0 = time.perf_counter()
-            results, summary = run_episodes(base, a.episodes, a.seed, (3, 7))
-            summary["collision_rate"] = summary["collisions"] / summary["episodes"]
-            summary.update(mode=mode, moving=moving, method=results[0].method, wall_s=time.perf_counter() - t0)
-            summary["timeouts"] = summary["episodes"] - summary["successes"] - summary["collisions"]
-            summary["method_failures"] = sum(r.n_method_failures for r in results)
-            summary["mean_fixations"] = sum(r.n_fixations for r in results) / len(results)
+            results, _ = run_episodes(base, a.episodes, a.seed, (3, 7))
+            summary = batch_summary(results)
+            summary.update(mode=mode, moving=moving, wall_s=time.perf_counter() - t0)
             if not moving and mode in TARGETS:
                 key, target = TARGETS[mode]
                 summary["target"] = f"{key} >= {target}"

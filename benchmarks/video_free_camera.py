@@ -1,28 +1,17 @@
 """Looming from a free (non-fixating) camera: software fixation with and without virtual rotation.
 
-A camera without a fixating head approaches a textured plane from 1000 to
-400 mm in 20 mm steps (1 s per frame; Camera(512, 512, 800), 200 px window)
-while the surface point it started on drifts up to ~150 px from the image
-centre and the camera yaws up to 10 degrees.  For each sequence three runs:
-
-* ``virtual``: :class:`looming.video.VideoLoomingEstimator` tracks the
-  point and warps each frame by ``K R K^-1`` so that it sits on the optical
-  axis (the method of issue 6);
-* ``plain``: the same tracker, the window cut at the tracked point in the
-  original frame (no virtual rotation);
-* ``centred``: the perfect gimbal, a camera turned each frame so the point is
-  exactly at the principal point (rendered so; no tracking, no warp).
-
-Ground truth: the instantaneous looming ``-(dR/dt)/R`` (eq. 1) at the frame
-time of the range along the ray through the point's true projection
-(:class:`looming.video.FreeCameraScene`).  The figure is the median relative
-error over the valid frames of all sequences, pooled.
+Runs :func:`looming.evaluation.free_camera.run_free_camera` on every texture
+and motion of :data:`looming.evaluation.free_camera.MOTIONS` (the point drifts
+up to ~150 px from the centre, the camera yaws up to 10 degrees, 1000 -> 400 mm
+in 20 mm steps): ``virtual`` (tracked + virtual fixation), ``plain`` (window
+cut off the axis), ``centred`` (a perfect gimbal).  The figure is the median
+relative error over the valid frames of all sequences, pooled.
 
 Run::
 
-    .venv/bin/python benchmarks/video_free_camera.py                 # robust (if installed) and paper
+    .venv/bin/python benchmarks/video_free_camera.py                 # robust and paper
     .venv/bin/python benchmarks/video_free_camera.py --methods paper,ecc_affine --textures blobs
-    .venv/bin/python benchmarks/video_free_camera.py --methods 'paper:use_image_slant_rate=False'
+    .venv/bin/python benchmarks/video_free_camera.py --methods 'paper:use_image_slant_rate=false:average=3'
     .venv/bin/python benchmarks/video_free_camera.py --json results/video_free_camera.json --hard
     .venv/bin/python benchmarks/video_free_camera.py --write-video results/free_camera.mp4 --textures brick
 """
@@ -30,79 +19,18 @@ Run::
 from __future__ import annotations
 
 import argparse
-import math
 import sys
 import time
 
 import numpy as np
 
-from looming import LoomingEstimator, available_methods
-from looming.synthetic.render import CameraEffects
+from looming import available_methods
+from looming.core.io import atomic_write_json
+from looming.evaluation.figures import plot_free_camera_series
+from looming.evaluation.free_camera import HARD_MOTION, MOTIONS, focal_sensitivity, free_camera_frames, run_free_camera
+from looming.evaluation.metrics import median_or_none
+from looming.evaluation.reports import format_percent
 from looming.synthetic.scenes import FreeCameraScene
-from looming.video import VideoLoomingEstimator
-
-# (label, scene keywords): drift up to ~150 px, yaw up to 10 degrees
-MOTIONS = [
-    ("yaw10", dict(yaw_deg=10.0)),
-    ("heading7", dict(heading_deg=7.0)),
-    ("heading3.5 left+yaw5 slant30", dict(heading_deg=3.5, drift_dir_deg=180.0, yaw_deg=5.0, slant_deg=30.0, tilt_deg=90.0)),
-    ("heading6 down, yaw-5 slant45", dict(heading_deg=6.0, drift_dir_deg=90.0, yaw_deg=-5.0, slant_deg=45.0, tilt_deg=0.0)),
-]
-# beyond the target: the same yaw with a 30 degree roll, exposure flicker of +-20 %, blur and noise
-HARD = ("yaw10 roll30 flicker noise", dict(yaw_deg=10.0, roll_deg=30.0, gain_flicker=0.2,
-                                           effects=CameraEffects(blur_sigma_px=0.7, noise_sigma=2.0 / 255.0)))
-ROI_PX = 440  # render only this square around the point (the tracker and the window stay inside)
-
-
-def parse_method(spec: str) -> tuple[str, dict]:
-    """``name`` or ``name:key=value,key=value`` (values as Python literals)."""
-    import ast
-
-    name, _, rest = spec.partition(":")
-    opts = {}
-    for item in filter(None, rest.split(";")):
-        k, _, v = item.partition("=")
-        opts[k.strip()] = ast.literal_eval(v.strip())
-    return name, opts
-
-
-def run_sequence(frames: list, centred: list, camera, spec: str) -> dict:
-    method, opts = parse_method(spec)
-    x0 = frames[0].point_xy
-    runs = {
-        "virtual": VideoLoomingEstimator(camera, 200, method, fixation=x0, virtual_fixation=True, **opts),
-        "plain": VideoLoomingEstimator(camera, 200, method, fixation=x0, virtual_fixation=False, **opts),
-    }
-    errs: dict[str, list[float]] = {k: [] for k in ("virtual", "plain", "centred")}
-    n_valid = {k: 0 for k in errs}
-    series: dict[str, list[float]] = {k: [] for k in errs}  # estimates per frame (NaN when invalid)
-    track_err = []
-    for f in frames:
-        for name, est in runs.items():
-            e = est.update(f.image, f.t_s)
-            series[name].append(e.looming_per_s if e.valid else math.nan)
-            if name == "virtual":
-                xy = est.fixation_xy
-                track_err.append(math.hypot(xy[0] - f.point_xy[0], xy[1] - f.point_xy[1]) if xy else math.nan)
-            if e.valid:
-                n_valid[name] += 1
-                errs[name].append(abs(e.looming_per_s - f.looming_true_per_s) / f.looming_true_per_s)
-    c = LoomingEstimator(camera, 200, method, **opts)
-    for f in centred:
-        e = c.update(f.image, f.t_s)
-        series["centred"].append(e.looming_per_s if e.valid else math.nan)
-        if e.valid:
-            n_valid["centred"] += 1
-            errs["centred"].append(abs(e.looming_per_s - f.looming_true_per_s) / f.looming_true_per_s)
-    drift = max(math.hypot(f.point_xy[0] - camera.cx, f.point_xy[1] - camera.cy) for f in frames)
-    return {
-        "errors": errs,
-        "series": {"t_s": [f.t_s for f in frames], "truth": [f.looming_true_per_s for f in frames], **series},
-        "valid_fraction": {k: v / (len(frames) - 1) for k, v in n_valid.items()},
-        "max_drift_px": drift,
-        "max_track_err_px": float(np.nanmax(track_err)),
-        "lost_frames": int(np.sum(np.isnan(track_err))),
-    }
 
 
 def write_video(path: str, texture: str) -> int:
@@ -124,50 +52,11 @@ def write_video(path: str, texture: str) -> int:
     return 0
 
 
-def plot_series(path: str, series: dict, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(series["t_s"], series["truth"], "k-", lw=1.5, label="ground truth")
-    for name, style in (("virtual", "o-"), ("plain", "s--"), ("centred", "^:")):
-        label = {"virtual": "tracked + virtual fixation", "plain": "tracked, window off the axis", "centred": "perfect gimbal"}[name]
-        ax.plot(series["t_s"], series[name], style, ms=3.5, lw=1, label=label)
-    ax.set_xlabel("time (s; 20 mm per frame)")
-    ax.set_ylabel("looming L (1/s)")
-    ax.set_title(title, fontsize=10)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-
-
-def focal_sensitivity(scales: list[float], texture: str, spec: str) -> int:
-    """Median relative error with virtual fixation when the estimator's focal length is wrong by a factor."""
-    from looming.core.geometry import Camera
-
-    method, opts = parse_method(spec)
-    scene = FreeCameraScene(texture=texture, roi_px=ROI_PX, **dict(MOTIONS)["yaw10"])
-    frames = list(scene.frames())
-    cam = scene.camera
-    for s in scales:
-        est = VideoLoomingEstimator(Camera(cam.width, cam.height, cam.focal_px * s), 200, method, fixation=frames[0].point_xy, **opts)
-        errs = []
-        for f in frames:
-            e = est.update(f.image, f.t_s)
-            if e.valid:
-                errs.append(abs(e.looming_per_s - f.looming_true_per_s) / f.looming_true_per_s)
-        print(f"{spec} {texture} yaw10: focal x {s:g} -> median rel. error {100 * float(np.median(errs)):.2f}% ({len(errs)} valid frames)")
-    return 0
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     default_methods = [m for m in ("robust", "paper") if m in available_methods()]
     ap.add_argument("--methods", default=",".join(default_methods),
-                    help="comma-separated; a method may take options: 'paper:use_image_slant_rate=False;average=3'")
+                    help="comma-separated; a method may take options: 'paper:use_image_slant_rate=false:average=3'")
     ap.add_argument("--textures", default="blobs,gravel,brick")
     ap.add_argument("--json", default=None, help="write the figures to this JSON file")
     ap.add_argument("--hard", action="store_true", help="add a sequence with roll, exposure flicker, blur and noise (not pooled)")
@@ -181,7 +70,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.write_video:
         return write_video(args.write_video, args.textures.split(",")[0])
     if args.focal_scales:
-        return focal_sensitivity([float(v) for v in args.focal_scales.split(",")], args.textures.split(",")[0], args.methods.split(",")[0])
+        tex, method = args.textures.split(",")[0], args.methods.split(",")[0]
+        for r in focal_sensitivity([float(v) for v in args.focal_scales.split(",")], tex, method):
+            print(f"{method} {tex} yaw10: focal x {r['focal_scale']:g} -> median rel. error "
+                  f"{format_percent(r['median_rel_err'], 2, 'n/a', '%')} ({r['valid_frames']} valid frames)")
+        return 0
     methods = [m for m in args.methods.split(",") if m]
     textures = [t for t in args.textures.split(",") if t]
     out: dict = {"methods": {}, "textures": textures, "motions": [m[0] for m in MOTIONS]}
@@ -190,31 +83,30 @@ def main(argv: list[str] | None = None) -> int:
     rows: dict[str, list] = {m: [] for m in methods}
     t0 = time.time()
     for tex in textures:
-        for label, kw in MOTIONS + ([HARD] if args.hard else []):
-            scene = FreeCameraScene(texture=tex, roi_px=ROI_PX, **kw)
-            frames = list(scene.frames())
-            centred = list(FreeCameraScene(texture=tex, roi_px=ROI_PX, fixate=True, **kw).frames())
+        for label, kw in MOTIONS + ([HARD_MOTION] if args.hard else []):
+            frames = free_camera_frames(tex, kw)
+            centred = free_camera_frames(tex, kw, fixate=True)
             for method in methods:
-                r = run_sequence(frames, centred, scene.camera, method)
+                r = run_free_camera(frames, centred, FreeCameraScene().camera, method)
                 if args.plot and method == methods[0] and tex == textures[0] and label == MOTIONS[0][0]:
-                    plot_series(args.plot, r["series"], f"{method}, {tex}, free camera yawing 10 deg (point drifts {r['max_drift_px']:.0f} px)")
-                med = {k: float(np.median(v)) if v else math.nan for k, v in r["errors"].items()}
-                if (label, kw) != HARD:  # the pooled figure is over the target motions only
+                    plot_free_camera_series(args.plot, r["series"], f"{method}, {tex}, free camera yawing 10 deg (point drifts {r['max_drift_px']:.0f} px)")
+                med = r["median_rel_err"]
+                if (label, kw) != HARD_MOTION:  # the pooled figure is over the target motions only
                     for k in pooled[method]:
                         pooled[method][k] += r["errors"][k]
                 rows[method].append({"texture": tex, "motion": label, **{f"median_rel_err_{k}": v for k, v in med.items()},
                                      **{k: r[k] for k in ("valid_fraction", "max_drift_px", "max_track_err_px", "lost_frames")}})
                 print(f"{method:<12} {tex:<8} {label:<30} {r['max_drift_px']:>5.0f}px {r['max_track_err_px']:>5.2f}px "
-                      f"{100 * med['virtual']:>7.1f}% {100 * med['plain']:>7.1f}% {100 * med['centred']:>7.1f}%", flush=True)
+                      f"{format_percent(med['virtual'], 1, 'n/a', '%'):>8} {format_percent(med['plain'], 1, 'n/a', '%'):>8} "
+                      f"{format_percent(med['centred'], 1, 'n/a', '%'):>8}", flush=True)
     for method in methods:
-        summ = {k: float(np.median(v)) if v else None for k, v in pooled[method].items()}
+        summ = {k: median_or_none(v) for k, v in pooled[method].items()}
         print(f"{method:<12} {'ALL':<8} {'median rel. error, pooled':<30} {'':>6} {'':>6} "
-              f"{100 * summ['virtual']:>7.1f}% {100 * summ['plain']:>7.1f}% {100 * summ['centred']:>7.1f}%")
+              f"{format_percent(summ['virtual'], 1, 'n/a', '%'):>8} {format_percent(summ['plain'], 1, 'n/a', '%'):>8} "
+              f"{format_percent(summ['centred'], 1, 'n/a', '%'):>8}")
         out["methods"][method] = {"median_rel_err": summ, "sequences": rows[method]}
     print(f"({time.time() - t0:.0f} s)")
     if args.json:
-        from looming.core.io import atomic_write_json
-
         atomic_write_json(args.json, out)
     return 0
 

@@ -1,16 +1,12 @@
-"""Accuracy against window size (200, 100 and 64 px) for the paper's method and ``method="robust"``.
+"""The suite at several window sizes: how small a window each method needs.
 
 Usage::
 
-    .venv/bin/python benchmarks/window_size.py [--windows 200,100,64] [--textures brick,grass,gravel,blobs,dots]
-        [--methods paper,robust] [--detail]
+    .venv/bin/python benchmarks/window_size.py [--windows 200,100,64] [--textures all] [--methods paper,robust] [--detail]
 
-Runs the suite's cases (slants 0, 30, 45 under translation, and the rotating
-row with the encoder's slant rate; 1000 -> 400 mm in 20 mm steps) for every
-window size and prints a markdown table: per window and method, the median
-over rows of the per-row median relative looming error, the worst row, the
-number of rows within 5 %, the median per-row slant MAE at slants 30 and 45,
-and the fraction of valid frames.  ``--detail`` adds the per-row table.
+Every texture at slants 0/30/45 and the rotating row (as ``looming experiment
+suite``), once per window size; one line per window and method
+(:func:`looming.evaluation.reports.suite_summary_row`).
 """
 
 from __future__ import annotations
@@ -18,15 +14,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-import numpy as np
-
-from looming.evaluation.reports import suite_table_markdown
+from looming.evaluation.reports import format_percent, format_value, suite_summary_row, suite_table_markdown
 from looming.evaluation.suite import run_suite, suite_cases
 from looming.synthetic.textures import brodatz_names, embedded_texture_names
-
-
-def _pct(x: float | None) -> str:
-    return "n/a" if x is None or not np.isfinite(x) else f"{100 * x:.1f}%"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -50,14 +40,11 @@ def main(argv: list[str] | None = None) -> int:
                             progress=lambda r: print(f"  {w} {r.texture} {r.slant_deg:g} {r.rotation_deg_per_step:+g} {r.method}", file=sys.stderr, flush=True))
         details.append((w, rows))
         for m in methods:
-            rs = [r for r in rows if r.method == m]
-            med = np.array([np.inf if r.median_rel_err is None else r.median_rel_err for r in rs])
-            sl = [r.slant_mae_deg for r in rs if r.slant_deg in (30.0, 45.0) and r.rotation_deg_per_step == 0 and r.slant_mae_deg is not None]
-            valid = np.mean([r.valid_fraction for r in rs])
+            s = suite_summary_row(rows, m)
             lines.append(
-                f"| {w} | {m} | {_pct(float(np.median(med)))} | {_pct(float(np.max(med)))} | {int(np.sum(med <= 0.05))}/{len(rs)} | "
-                f"{np.median(sl):.1f} | {100 * valid:.0f}% |" if sl else f"| {w} | {m} | {_pct(float(np.median(med)))} | {_pct(float(np.max(med)))} | "
-                f"{int(np.sum(med <= 0.05))}/{len(rs)} | n/a | {100 * valid:.0f}% |"
+                f"| {w} | {m} | {format_percent(s['median_of_row_medians'], 1, 'n/a', '%')} | {format_percent(s['worst_row_median'], 1, 'n/a', '%')} | "
+                f"{s['rows_within_5pct']}/{s['rows']} | {format_value(s['slant_mae_30_45_deg'], digits=1, missing='n/a')} | "
+                f"{format_percent(s['valid_fraction'], 0, unit='%')} |"
             )
         print("\n".join(lines[-len(methods):]), file=sys.stderr, flush=True)
     print("\n".join(lines))

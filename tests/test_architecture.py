@@ -19,7 +19,7 @@ ALLOWED = {
     "baselines": {"core"},
     "synthetic": {"core"},
     "video": {"core"},
-    "evaluation": {"core", "synthetic", "video"},
+    "evaluation": {"core", "synthetic", "video", "robust"},  # robust: relative_scale, its two-frame measurement
     "sim": {"core", "paper", "synthetic"},
     "cli": {"core", "paper", "robust", "baselines", "synthetic", "video", "evaluation", "sim"},
     # the package's own __init__ (public API) and __main__

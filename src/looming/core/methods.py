@@ -92,7 +92,7 @@ def parse_method_spec(spec: str) -> tuple[str, dict[str, Any]]:
     """``"horn:model=planar_roll:levels=4"`` -> ``("horn", {"model": "planar_roll", "levels": 4})``.
 
     A method name, then options as ``key=value`` after colons; a value is read
-    as JSON when it parses (numbers, ``true``, lists), else kept as a string.
+    as JSON when it parses (numbers, ``true``/``True``, lists), else kept as a string.
     """
     if not isinstance(spec, str):
         raise LoomingError(f"method must be a name (str), got {spec!r}")
@@ -106,6 +106,9 @@ def parse_method_spec(spec: str) -> tuple[str, dict[str, Any]]:
         key = key.strip()
         if not eq or not key:
             raise LoomingError(f"method option {part!r} in {spec!r} must read key=value")
+        if value.strip().lower() in ("true", "false"):  # Python's True/False too
+            options[key] = value.strip().lower() == "true"
+            continue
         try:
             options[key] = json.loads(value)
         except ValueError:

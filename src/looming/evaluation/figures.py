@@ -16,7 +16,7 @@ from .reports import format_percent
 if TYPE_CHECKING:  # pragma: no cover
     from .bench import BenchRow
 
-__all__ = ["plot_looming", "plot_density", "plot_bench", "suite_figures"]
+__all__ = ["plot_looming", "plot_density", "plot_bench", "suite_figures", "plot_robust_vs_paper", "plot_free_camera_series"]
 
 
 def _plt():
@@ -145,3 +145,63 @@ def suite_figures(results: Sequence[ApproachResult], out: str | Path) -> list[Pa
             paper = [r for r in rs if r.method == "paper"] or rs
             paths.append(plot_density(paper[0], out / "figures" / f"density_{tex}.png"))
     return paths
+
+
+def plot_robust_vs_paper(path: str | Path, texture: str = "gravel", slant_deg: float = 45.0) -> Path:
+    """Looming of both methods against the truth on one approach, and the log-polar radial
+    spectrum of the fixated window at three ranges (it shifts by the log of the range ratio)."""
+    from ..core.estimator import LoomingEstimator
+    from ..core.geometry import plane_from_slant_tilt
+    from ..robust.spectrum import window_spectrum
+    from ..synthetic.render import render_plane
+    from ..synthetic.scenes import ApproachScene
+    from ..synthetic.textures import load_texture
+
+    plt = _plt()
+    scene = ApproachScene(texture, slant_deg=slant_deg)
+    frames = list(scene.frames())
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    ax = axes[0]
+    ranges = [f.range_mm for f in frames]
+    ax.plot(ranges, [f.looming_true_per_s for f in frames], "k-", label="truth")
+    for m, style in (("paper", "C3o--"), ("robust", "C0s-")):
+        est = LoomingEstimator(scene.camera, scene.window_px, method=m)
+        vals = [est.update(f.image, f.t_s, slant_rate_rad_s=f.slant_rate_rad_s) for f in frames]
+        ax.plot(ranges, [v.looming_per_s if v.valid else np.nan for v in vals], style, ms=3, label=m)
+    ax.set_xlim(max(ranges) + 10, min(ranges) - 10)
+    ax.set_ylim(0, 0.1)
+    ax.set_xlabel("range (mm)")
+    ax.set_ylabel("looming (1/s)")
+    ax.set_title(f"{texture}, slant {slant_deg:g} deg, causal estimates")
+    ax.legend()
+    ax = axes[1]
+    blobs = load_texture("blobs")
+    cam = scene.camera
+    for r_mm in (1000.0, 700.0, 400.0):
+        img = render_plane(cam, blobs, plane_from_slant_tilt(r_mm), roi=(100, 100, cam.width - 100, cam.height - 100))
+        sp = window_spectrum(img, cam.principal_point, scene.window_px)
+        g = sp.grid
+        ax.plot(g.u - np.log(scene.window_px), np.log(sp.power.mean(axis=0)), label=f"R = {r_mm:.0f} mm")
+    ax.set_xlabel("ln(spatial frequency, cycles/px)")
+    ax.set_ylabel("ln power (mean over directions)")
+    ax.set_title("blobs: the spectrum moves by ln(R1/R2)")
+    ax.legend()
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_free_camera_series(path: str | Path, series: dict, title: str) -> Path:
+    """Estimates of the three free-camera runs against the truth over time
+    (:func:`looming.evaluation.free_camera.run_free_camera`)."""
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(series["t_s"], series["truth"], "k-", lw=1.5, label="ground truth")
+    labels = {"virtual": "tracked + virtual fixation", "plain": "tracked, window off the axis", "centred": "perfect gimbal"}
+    for name, style in (("virtual", "o-"), ("plain", "s--"), ("centred", "^:")):
+        ax.plot(series["t_s"], series[name], style, ms=3.5, lw=1, label=labels[name])
+    ax.set_xlabel("time (s; 20 mm per frame)")
+    ax.set_ylabel("looming L (1/s)")
+    ax.set_title(title, fontsize=10)
+    ax.legend()
+    fig.tight_layout()
+    return _save(fig, path)

@@ -9,7 +9,15 @@ if TYPE_CHECKING:  # pragma: no cover
     from .bench import BenchRow
     from .suite import SuiteRow
 
-__all__ = ["format_value", "format_percent", "suite_table_markdown", "bench_table_markdown"]
+__all__ = [
+    "format_value",
+    "format_percent",
+    "suite_table_markdown",
+    "bench_table_markdown",
+    "scale_table_markdown",
+    "suite_summary_row",
+    "demo_summary_markdown",
+]
 
 
 def format_value(x: float | None, scale: float = 1.0, digits: int | None = None, missing: str = "-", unit: str = "") -> str:
@@ -76,3 +84,36 @@ def demo_summary_markdown(table: str, scene: dict, closed_loop: dict | None = No
     if closed_loop is not None:
         lines += ["", "## Closed loop", "", f"One seeded episode: `{json.dumps(closed_loop)}`; top view in `sim/`."]
     return "\n".join(lines) + "\n"
+
+
+def scale_table_markdown(rows: Sequence[dict]) -> str:
+    """:func:`looming.evaluation.scale.scale_rows` as a table: error a -> b per magnification, worst both ways."""
+    texs = list(dict.fromkeys(r["texture"] for r in rows))
+    scales = list(dict.fromkeys(r["true"] for r in rows))
+    lines = ["| texture | " + " | ".join(f"{m:g}" for m in scales) + " | worst (a->b, b->a) |", "| --- |" + " ---: |" * (len(scales) + 1)]
+    for t in texs:
+        rs = [r for r in rows if r["texture"] == t]
+        cells = [format_percent(r["err"], 2, "invalid", "%") for r in rs]
+        errs = [e for r in rs for e in (r["err"], r["err_inverse"])]
+        worst = "invalid" if any(e is None for e in errs) else format_percent(max(errs), 2, unit="%")
+        lines.append(f"| {t} | " + " | ".join(cells) + f" | {worst} |")
+    return "\n".join(lines) + "\n"
+
+
+def suite_summary_row(rows: Sequence["SuiteRow"], method: str) -> dict:
+    """One method's suite rows in a line: median and worst row median, rows within 5 %,
+    median slant MAE at slants 30/45 under translation, mean valid fraction."""
+    import numpy as np
+
+    rs = [r for r in rows if r.method == method]
+    med = np.array([np.inf if r.median_rel_err is None else r.median_rel_err for r in rs])
+    sl = [r.slant_mae_deg for r in rs if r.slant_deg in (30.0, 45.0) and r.rotation_deg_per_step == 0 and r.slant_mae_deg is not None]
+    return {
+        "method": method,
+        "median_of_row_medians": float(np.median(med)) if rs else None,
+        "worst_row_median": float(np.max(med)) if rs else None,
+        "rows_within_5pct": int(np.sum(med <= 0.05)),
+        "rows": len(rs),
+        "slant_mae_30_45_deg": float(np.median(sl)) if sl else None,
+        "valid_fraction": float(np.mean([r.valid_fraction for r in rs])) if rs else None,
+    }

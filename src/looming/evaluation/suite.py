@@ -64,3 +64,45 @@ def run_suite(
                 if progress is not None:
                     progress(rows[-1])
     return rows, results
+
+
+def robust_targets(rows: Sequence[SuiteRow], scale_rows: Sequence[dict] = (), method: str = "robust") -> list[tuple[str, bool, str]]:
+    """The robust method's documented targets on the suite, as ``(target, met, detail)``.
+
+    Median relative error <= 5 % in every translation row (none above 10 %),
+    rotating rows <= 8 %, slant MAE <= 3 degrees at slants 30/45 on the
+    isotropic textures, and ``relative_scale`` within 2 % from 1.02 to 2.
+    """
+    import math
+
+    from ..synthetic.textures import ISOTROPIC
+
+    out = []
+    rob = [r for r in rows if r.method == method]
+    trans = [r for r in rob if r.rotation_deg_per_step == 0]
+    rot = [r for r in rob if r.rotation_deg_per_step != 0]
+
+    def worst(rs: list[SuiteRow], key: str) -> tuple[float, str]:
+        vals = [getattr(r, key) for r in rs]
+        if any(v is None for v in vals):
+            return math.inf, "a row has no valid estimate"
+        i = max(range(len(vals)), key=lambda j: vals[j])
+        return vals[i], f"{rs[i].texture} slant {rs[i].slant_deg:g} rot {rs[i].rotation_deg_per_step:+g}"
+
+    if trans:
+        w, where = worst(trans, "median_rel_err")
+        out.append(("translation rows: median rel. err <= 5 % in each row", w <= 0.05, f"worst {100 * w:.2f} % ({where})"))
+        out.append(("no translation row above 10 %", w <= 0.10, f"worst {100 * w:.2f} %"))
+    if rot:
+        w, where = worst(rot, "median_rel_err")
+        out.append(("rotating rows: median rel. err <= 8 %", w <= 0.08, f"worst {100 * w:.2f} % ({where})"))
+    iso = [r for r in trans if r.texture in ISOTROPIC and r.slant_deg in (30.0, 45.0)]
+    if iso:
+        w, where = worst(iso, "slant_mae_deg")
+        over = [f"{r.texture}@{r.slant_deg:g}: {r.slant_mae_deg:.1f}" for r in iso if r.slant_mae_deg is None or r.slant_mae_deg > 3.0]
+        out.append(("slant MAE <= 3 deg at 30/45 on isotropic textures", w <= 3.0, f"worst {w:.2f} deg ({where}); over: {', '.join(over) or 'none'}"))
+    if scale_rows:
+        errs = [e for r in scale_rows for e in (r["err"], r["err_inverse"])]
+        w = math.inf if any(e is None for e in errs) else max(errs)
+        out.append(("relative_scale within 2 % from 1.02 to 2", w <= 0.02, f"worst {100 * w:.3f} %"))
+    return out

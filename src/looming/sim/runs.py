@@ -15,7 +15,7 @@ from ..core.results import LoomingError
 from .config import PerceptionConfig, SimConfig
 from .episode import EpisodeResult, run_episode, summarize_episodes
 
-__all__ = ["parse_obstacles", "episode_configs", "run_episodes", "record_episode", "run_demo_episode", "make_figures"]
+__all__ = ["parse_obstacles", "episode_configs", "run_episodes", "batch_summary", "record_episode", "run_demo_episode", "make_figures"]
 
 
 def parse_obstacles(spec: str | int) -> tuple[int, int]:
@@ -61,6 +61,20 @@ def run_episodes(
         if on_episode is not None:
             on_episode(r)
     return results, summarize_episodes(results)
+
+
+def batch_summary(results: list[EpisodeResult]) -> dict[str, Any]:
+    """:func:`summarize_episodes` and what a benchmark row adds: the collision rate, timeouts,
+    failures of the looming method, fixations per episode, perception mode and method."""
+    s = summarize_episodes(results)
+    n = max(1, s["episodes"])
+    s["collision_rate"] = s["collisions"] / n
+    s["timeouts"] = s["episodes"] - s["successes"] - s["collisions"]
+    s["method_failures"] = sum(r.n_method_failures for r in results)
+    s["mean_fixations"] = sum(r.n_fixations for r in results) / n
+    if results:
+        s["mode"], s["method"], s["moving"] = results[0].perception, results[0].method, results[0].moving
+    return s
 
 
 def record_episode(

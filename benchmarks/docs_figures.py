@@ -1,0 +1,226 @@
+"""Regenerate every figure the README and docs show, and the numbers they quote, from the current code.
+
+Usage::
+
+    make docs-figures                                   # everything (about an hour on 2 cores)
+    .venv/bin/python benchmarks/docs_figures.py --only paper,robust --sim-episodes 20
+
+Writes the PNGs into ``docs/img/`` and every quoted number into
+``docs/figures.json`` (by section, with the command and options that made it
+and the machine's load), then prints a markdown summary.  The sections:
+
+``paper``
+    the scaling laws on ``blobs`` (fitted exponent of the count against range,
+    density ratio against 1/cos(slant); the protocol of
+    ``tests/test_paper_method.py``), the exponent on ``gravel`` and ``D66`` at
+    several thresholds, and the figures of the paper's experiments (figs. 7-14).
+``robust``
+    the full suite, both methods, every texture (as
+    ``benchmarks/robust_suite.py``), its targets, ``relative_scale``, and the
+    figure robust against paper.
+``bench``
+    ``looming bench`` (every method, six conditions) and its figure.
+``video``
+    the free-camera benchmark (``benchmarks/video_free_camera.py``), its
+    figure, and the overlay still and plot of ``looming estimate`` on a
+    rendered video.
+``sim``
+    the closed-loop figures and the benchmark table
+    (``benchmarks/sim_benchmark.py``; ``--sim-episodes`` per row).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+IMG = ROOT / "docs" / "img"
+SECTIONS = ("paper", "robust", "bench", "video", "sim")
+
+
+def _machine() -> dict:
+    return {"cpu_count": os.cpu_count(), "loadavg_1min": round(os.getloadavg()[0], 2)}
+
+
+def paper_section() -> dict:
+    from looming import LoomingEstimator
+    from looming.evaluation import run_approach
+    from looming.evaluation.figures import plot_density, plot_looming
+    from looming.synthetic.scenes import ApproachScene
+    from looming.synthetic.textures import brodatz_dir
+
+    out: dict = {}
+    # the scaling laws of tests/test_paper_method.py: blobs, 1000 -> 400 mm in 40 mm steps
+    gammas = {}
+    for slant in (0, 30, 45):
+        scene = ApproachScene("blobs", slant_deg=slant, step_mm=40.0)
+        est = LoomingEstimator(scene.camera, 200, method="paper")
+        frames = list(scene.frames())
+        gammas[slant] = (np.array([f.range_mm for f in frames]), np.array([est.update(f.image, f.t_s, slant_rate_rad_s=0.0).extras["gamma_per_px"] for f in frames]))
+    out["blobs_scaling"] = [
+        {
+            "slant_deg": s,
+            "exponent": float(np.polyfit(np.log(r), np.log(g), 1)[0]),
+            "ratio_to_slant0": float(np.exp(np.mean(np.log(g / gammas[0][1])))),
+            "one_over_cos": 1.0 / math.cos(math.radians(s)),
+        }
+        for s, (r, g) in gammas.items()
+    ]
+    # the R^2 law at several thresholds on real textures
+    texs = ["gravel"] + (["D66"] if brodatz_dir() is not None else [])
+    out["threshold_exponents"] = {}
+    for tex in texs:
+        scene = ApproachScene(tex).rendered()
+        row = {}
+        for thr in (0.05, 0.1, 0.15, 0.3):
+            res = run_approach(scene, f"paper:threshold={thr}")
+            r = np.array([f["range_mm"] for f in res.frames])
+            d = np.array(res.densities)
+            ok = np.isfinite(d) & (d > 0)
+            row[str(thr)] = float(np.polyfit(np.log(r[ok]), np.log(d[ok]), 1)[0]) if ok.sum() >= 2 else None
+        out["threshold_exponents"][tex] = row
+    # figures 7-14
+    figs = [("blobs", 0.0, 0.0), ("blobs", 45.0, 0.0)]
+    if brodatz_dir() is not None:
+        figs += [("D66", 0.0, 0.0), ("D101", 30.0, 0.0), ("D66", 30.0, -1.0)]
+    out["figures"] = {}
+    for tex, slant, rot in figs:
+        res = run_approach(ApproachScene(tex, slant_deg=slant, rotation_deg_per_step=rot), "paper")
+        name = f"paper_looming_{tex}_" + ("rotating" if rot else f"slant{slant:g}") + ".png"
+        plot_looming(res, IMG / name)
+        out["figures"][name] = res.summary
+    for tex in ("blobs", "gravel"):
+        plot_density(run_approach(ApproachScene(tex), "paper"), IMG / f"paper_density_{tex}.png")
+    return out
+
+
+def robust_section() -> dict:
+    from looming.evaluation.figures import plot_robust_vs_paper
+    from looming.evaluation.reports import suite_summary_row
+    from looming.evaluation.scale import scale_rows, worst_scale_error
+    from looming.evaluation.suite import robust_targets, run_suite
+    from looming.synthetic.textures import brodatz_names, embedded_texture_names
+
+    t0 = time.time()
+    textures = embedded_texture_names() + brodatz_names()
+    rows, _ = run_suite(textures, ["paper", "robust"])
+    srows = scale_rows(textures)
+    plot_robust_vs_paper(IMG / "robust_vs_paper.png")
+    return {
+        "textures": textures,
+        "summary": [suite_summary_row(rows, m) for m in ("paper", "robust")],
+        "targets": [{"target": n, "pass": ok, "detail": d} for n, ok, d in robust_targets(rows, srows)],
+        "relative_scale_worst": worst_scale_error(srows),
+        "rows": [r.to_dict() for r in rows],
+        "elapsed_s": time.time() - t0,
+    }
+
+
+def bench_section() -> dict:
+    from looming.evaluation import bench as b
+
+    result = b.run_bench(b.BenchConfig())
+    with tempfile.TemporaryDirectory() as tmp:
+        b.write_outputs(result, tmp, plot=True)
+        (IMG / "bench_error_vs_cost.png").write_bytes((Path(tmp) / "bench.png").read_bytes())
+    return {"rows": [r.to_dict() for r in result.rows], "elapsed_s": result.elapsed_s, "machine": result.machine}
+
+
+def video_section() -> dict:
+    from looming.evaluation.figures import plot_free_camera_series
+    from looming.evaluation.free_camera import MOTIONS, free_camera_frames, run_free_camera
+    from looming.evaluation.metrics import median_or_none
+    from looming.synthetic.scenes import FreeCameraScene
+
+    out: dict = {"free_camera": {}}
+    cam = FreeCameraScene().camera
+    for method in ("robust", "paper"):
+        pooled: dict[str, list] = {"virtual": [], "plain": [], "centred": []}
+        track = []
+        for tex in ("blobs", "gravel", "brick"):
+            for label, kw in MOTIONS:
+                r = run_free_camera(free_camera_frames(tex, kw), free_camera_frames(tex, kw, fixate=True), cam, method)
+                for k in pooled:
+                    pooled[k] += r["errors"][k]
+                track.append(r["max_track_err_px"])
+                if method == "robust" and tex == "blobs" and label == "yaw10":
+                    plot_free_camera_series(IMG / "video_free_camera.png", r["series"], f"{method}, {tex}, free camera yawing 10 deg (point drifts {r['max_drift_px']:.0f} px)")
+        out["free_camera"][method] = {**{k: median_or_none(v) for k, v in pooled.items()}, "max_track_err_px": float(np.nanmax(track))}
+    # looming estimate on a rendered video: the overlay's frame 24 and the plot
+    with tempfile.TemporaryDirectory() as tmp:
+        mp4, ov, plot, js = (Path(tmp) / n for n in ("free_camera.mp4", "overlay.mp4", "plot.png", "out.json"))
+        subprocess.run([sys.executable, str(ROOT / "benchmarks" / "video_free_camera.py"), "--write-video", str(mp4), "--textures", "brick"], check=True, capture_output=True)
+        subprocess.run([sys.executable, "-m", "looming", "estimate", str(mp4), "--focal-px", "800", "--overlay", str(ov), "--plot", str(plot), "--json-out", str(js)],
+                       check=True, capture_output=True)
+        import cv2
+
+        cap = cv2.VideoCapture(str(ov))
+        cap.set(cv2.CAP_PROP_POS_FRAMES, 24)
+        ok, frame = cap.read()
+        cap.release()
+        if ok:
+            cv2.imwrite(str(IMG / "video_overlay.png"), frame)
+        (IMG / "video_plot.png").write_bytes(plot.read_bytes())
+        out["estimate_on_rendered_video"] = json.loads(js.read_text())["summary"]
+    return out
+
+
+def sim_section(episodes: int) -> dict:
+    import dataclasses
+
+    from looming.sim import PerceptionConfig, SimConfig
+    from looming.sim.runs import batch_summary, make_figures, run_episodes
+
+    make_figures(IMG, seed=2, n_obstacles=5)
+    rows = []
+    for moving in (False, True):
+        for mode in ("none", "oracle", "measured"):
+            base = SimConfig(perception=PerceptionConfig(mode=mode))
+            base = dataclasses.replace(base, world=dataclasses.replace(base.world, moving=moving))
+            t0 = time.perf_counter()
+            results, _ = run_episodes(base, episodes, 0, (3, 7))
+            rows.append({**batch_summary(results), "moving": moving, "wall_s": time.perf_counter() - t0})
+            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
+    return {"episodes_per_row": episodes, "rows": rows}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated subset of {','.join(SECTIONS)}")
+    ap.add_argument("--sim-episodes", type=int, default=100)
+    ap.add_argument("--json", type=Path, default=ROOT / "docs" / "figures.json")
+    args = ap.parse_args(argv)
+    only = [s for s in args.only.split(",") if s]
+    bad = [s for s in only if s not in SECTIONS]
+    if bad:
+        ap.error(f"unknown section {bad[0]!r}; choose from {', '.join(SECTIONS)}")
+    IMG.mkdir(parents=True, exist_ok=True)
+    doc = json.loads(args.json.read_text()) if args.json.exists() else {}
+    for sec in only:
+        t0 = time.time()
+        print(f"== {sec}", file=sys.stderr, flush=True)
+        fn = {"paper": paper_section, "robust": robust_section, "bench": bench_section, "video": video_section,
+              "sim": lambda: sim_section(args.sim_episodes)}[sec]
+        doc[sec] = {**fn(), "made_by": f"benchmarks/docs_figures.py --only {sec}" + (f" --sim-episodes {args.sim_episodes}" if sec == "sim" else ""),
+                    "seconds": round(time.time() - t0, 1), "machine": _machine(), "date": time.strftime("%Y-%m-%d")}
+        from looming.core.io import atomic_write_json
+
+        atomic_write_json(args.json, doc)
+        print(json.dumps({k: v for k, v in doc[sec].items() if k != "rows"}, indent=1)[:3000], flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
