@@ -30,7 +30,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, field
-from functools import lru_cache
 from typing import Any, Iterator, Sequence
 
 import numpy as np
@@ -238,15 +237,10 @@ def _render_clean(cfg: ConditionParams, scene, roll_deg_per_frame: float = 0.0, 
     return out
 
 
-@lru_cache(maxsize=2)
-def _blobs_sheet(size_px: int, radius_px: float) -> tuple[np.ndarray, np.ndarray]:
-    return make_blobs(size_px, radius_px, rng=0)
-
-
 def _dynamic_textures(cfg: ConditionParams, n_frames: int, rng: np.random.Generator) -> list[Texture]:
     """The ``blobs`` sheet, then the same sheet with ``redraw_fraction`` of its discs moved, frame after frame."""
     size_px, radius_px, min_dist = 1024, 5.0, 4.8 * 5.0  # make_blobs' defaults, as load_texture("blobs")
-    img, centres = _blobs_sheet(size_px, radius_px)
+    img, centres = make_blobs(size_px, radius_px, rng=0)
     texs = [Texture("blobs_dynamic", img, 0.5, "wrap")]
     for _ in range(1, n_frames):
         centres = redraw_discs(centres, cfg.redraw_fraction, size_px, min_dist, rng)

@@ -129,7 +129,8 @@ def render_plane(
     sub = (np.arange(s) + 0.5) / s - 0.5
     xs = (np.arange(x0, x1)[:, None] + sub[None, :]).reshape(-1)
     ys = (np.arange(y0, y1)[:, None] + sub[None, :]).reshape(-1)
-    X, Y = np.meshgrid(xs, ys)
+    # the sub-sample grid as a row and a column (broadcast: the same numbers as a meshgrid, less memory)
+    X, Y = xs[None, :], ys[:, None]
     den = G[2, 0] * X + G[2, 1] * Y + G[2, 2]
     U = (G[0, 0] * X + G[0, 1] * Y + G[0, 2]) / den
     V = (G[1, 0] * X + G[1, 1] * Y + G[1, 2]) / den
@@ -150,7 +151,7 @@ def render_plane(
         footprint = np.sqrt(det_g / np.abs(den) ** 3) / s
         lod = np.log2(np.maximum(footprint, 1e-12))
         lod = np.clip(lod, 0.0, len(levels) - 1)
-        acc = np.zeros(X.shape, dtype=np.float32)
+        acc = np.zeros(den.shape, dtype=np.float32)
         lo = np.floor(lod).astype(int)
         frac = (lod - lo).astype(np.float32)
         for k in range(int(lo.min()), int(min(lo.max() + 1, len(levels) - 1)) + 1):

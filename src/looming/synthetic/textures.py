@@ -160,10 +160,22 @@ def make_blobs(
     at least 12 mm apart centre to centre, so that their Sobel rings stay apart
     at 1000 mm and the count of primitives is the count of discs.
     """
-    rng = np.random.default_rng(rng)
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
+        # a seeded sheet is the same every time: made once, handed out as copies
+        img, centres = _seeded_blobs(int(size_px), float(radius_px), float(fill), int(rng), float(min_dist_factor))
+        return img.copy(), centres.copy()
+    return _blobs(size_px, radius_px, fill, np.random.default_rng(rng), min_dist_factor)
+
+
+def _blobs(size_px: int, radius_px: float, fill: float, rng: np.random.Generator, min_dist_factor: float) -> tuple[np.ndarray, np.ndarray]:
     n_target = int(fill * size_px * size_px / (np.pi * radius_px**2))
     centres = _poisson_disc_centres(size_px, min_dist_factor * radius_px, n_target, rng)
     return draw_discs(size_px, centres, radius_px), centres
+
+
+@lru_cache(maxsize=16)
+def _seeded_blobs(size_px: int, radius_px: float, fill: float, seed: int, min_dist_factor: float) -> tuple[np.ndarray, np.ndarray]:
+    return _blobs(size_px, radius_px, fill, np.random.default_rng(seed), min_dist_factor)
 
 
 def make_dots(size_px: int = 1024, spacing_px: float = 22.0, radius_px: float = 4.0, jitter: float = 0.2, rng: np.random.Generator | int | None = 1) -> np.ndarray:

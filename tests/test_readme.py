@@ -1,0 +1,49 @@
+"""The README's Python examples run as written."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+README = Path(__file__).resolve().parents[1] / "README.md"
+
+
+def _python_blocks() -> list[str]:
+    return re.findall(r"```python\n(.*?)```", README.read_text(), flags=re.S)
+
+
+def test_readme_has_python_examples():
+    assert len(_python_blocks()) >= 2
+
+
+@pytest.mark.parametrize("i", range(len(_python_blocks())))
+def test_readme_example_runs(i, tmp_path, monkeypatch, capsys):
+    from looming.synthetic.render import to_uint8
+    from looming.synthetic.scenes import FreeCameraScene
+
+    code = _python_blocks()[i]
+    monkeypatch.chdir(tmp_path)
+    if "my_video.mp4" in code:  # the video the example reads: a short rendered free camera, as an MP4
+        scene = FreeCameraScene(texture="brick", yaw_deg=10.0, end_mm=840.0)
+        vw = cv2.VideoWriter("my_video.mp4", cv2.VideoWriter_fourcc(*"mp4v"), 10.0, (scene.camera.width, scene.camera.height))
+        for f in scene.frames():
+            vw.write(cv2.cvtColor(to_uint8(f.image), cv2.COLOR_GRAY2BGR))
+        vw.release()
+    exec(compile(code, f"README.md python block {i}", "exec"), {"__name__": "__readme__"})
+    out = capsys.readouterr().out
+    assert out.strip(), "the example printed nothing"
+    if "relative_scale" in code:
+        scale, valid = out.split()[:2]
+        assert valid == "True" and abs(float(scale) / 1.25 - 1) < 0.02
+    elif "gymnasium" in code:
+        assert "False False" in out  # neither terminated nor truncated after one step
+    elif "ApproachScene" in code:  # the estimates it prints are close to the truth it prints
+        pairs = re.findall(r"L = ([0-9.]+)/s \(true ([0-9.]+)\)", out)
+        assert len(pairs) >= 4
+        assert all(abs(float(a) / float(b) - 1) < 0.05 for a, b in pairs)
+    else:
+        assert np.sum(["L = " in line for line in out.splitlines()]) >= 3
