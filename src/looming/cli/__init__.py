@@ -27,7 +27,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-_COMMANDS = ("experiment", "demo", "bench", "simulate", "estimate")
+_COMMANDS = ("experiment", "demo", "bench", "simulate", "estimate", "evaluate")
 for _mod in _COMMANDS:
     importlib.import_module(f"{__name__}.{_mod}").register(app)
 

@@ -16,7 +16,16 @@ from .reports import format_percent
 if TYPE_CHECKING:  # pragma: no cover
     from .bench import BenchRow
 
-__all__ = ["plot_looming", "plot_density", "plot_bench", "suite_figures", "plot_robust_vs_paper", "plot_free_camera_series"]
+__all__ = [
+    "plot_looming",
+    "plot_density",
+    "plot_bench",
+    "suite_figures",
+    "plot_robust_vs_paper",
+    "plot_free_camera_series",
+    "plot_real_points",
+    "plot_real_summary",
+]
 
 
 def _plt():
@@ -204,4 +213,56 @@ def plot_free_camera_series(path: str | Path, series: dict, title: str) -> Path:
     ax.set_title(title, fontsize=10)
     ax.legend()
     fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_real_points(series: dict, out: str | Path) -> list[Path]:
+    """One figure per (sequence, point, mode): every method's estimate and the truth against time.
+
+    ``series`` maps ``(sequence, method, point, mode)`` to ``{"t_s", "truth", "estimate"}``
+    (:func:`looming.evaluation.real.evaluate` with ``keep_series``).
+    """
+    plt = _plt()
+    groups: dict[tuple, list] = {}
+    for (seq, method, point, mode), s in series.items():
+        groups.setdefault((seq, point, mode), []).append((method, s))
+    paths = []
+    for (seq, point, mode), items in groups.items():
+        fig, ax = plt.subplots(figsize=(7.5, 4.0))
+        t = np.asarray(items[0][1]["t_s"], dtype=float)
+        ax.plot(t, np.asarray(items[0][1]["truth"], dtype=float), "k-", lw=2.2, label="truth (lidar)")
+        for i, (method, s) in enumerate(items):
+            est = np.array([np.nan if v is None else v for v in s["estimate"]], dtype=float)
+            ax.plot(t, est, "-" if i == 0 else "--", lw=1.3 if i == 0 else 0.9, label=method)  # NaN gaps stay empty
+        ax.axhline(0.0, color="0.7", lw=0.8)
+        ax.set_xlabel("time (s)")
+        ax.set_ylabel("looming L (1/s)")
+        ax.set_title(f"{seq}, point {point} ({mode} track)", fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=2)
+        paths.append(_save(fig, Path(out) / f"{seq}_point{point}_{mode}.png"))
+    return paths
+
+
+def plot_real_summary(result: dict, path: str | Path) -> Path:
+    """Median relative error per method and point (bars), the target line at 6 %."""
+    plt = _plt()
+    rows = result["rows"]
+    keys = list(dict.fromkeys((r["sequence"], r["point"], r["mode"]) for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(keys) + 2), 4.0))
+    width = 0.8 / max(1, len(methods))
+    for i, m in enumerate(methods):
+        vals = []
+        for k in keys:
+            r = next((r for r in rows if (r["sequence"], r["point"], r["mode"]) == k and r["method"] == m), None)
+            v = None if r is None else r["median_rel_err"]
+            vals.append(np.nan if v is None else 100 * min(v, 1.0))
+        ax.bar(np.arange(len(keys)) + (i - (len(methods) - 1) / 2) * width, vals, width, label=m)
+    ax.axhline(6.0, color="k", lw=0.8, ls=":")
+    ax.set_xticks(np.arange(len(keys)))
+    ax.set_xticklabels([f"{s}\npoint {p} ({md})" for s, p, md in keys], fontsize=7)
+    ax.set_ylabel("median relative error (%), clipped at 100")
+    ax.legend(fontsize=7, ncol=3)
+    ax.grid(alpha=0.3, axis="y")
     return _save(fig, path)

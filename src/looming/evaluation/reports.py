@@ -17,6 +17,7 @@ __all__ = [
     "scale_table_markdown",
     "suite_summary_row",
     "demo_summary_markdown",
+    "real_table_markdown",
 ]
 
 
@@ -117,3 +118,25 @@ def suite_summary_row(rows: Sequence["SuiteRow"], method: str) -> dict:
         "slant_mae_30_45_deg": float(np.median(sl)) if sl else None,
         "valid_fraction": float(np.mean([r.valid_fraction for r in rs])) if rs else None,
     }
+
+
+def real_table_markdown(result: dict) -> str:
+    """``looming evaluate``'s result as markdown: one row per sequence, method, point and mode, then the
+    summary per method (every frame of its rows pooled)."""
+    lines = [
+        "| sequence | mode | method | point | median rel. err | MiD x 1e4 | valid | false alarms |",
+        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in result["rows"]:
+        fa = "-" if r["false_alarm_rate"] is None else f"{r['false_alarms']}/{r['still_frames']}"
+        lines.append(
+            f"| {r['sequence']} | {r['mode']} | {r['method']} | {r['point']} | {format_percent(r['median_rel_err'], 1, 'n/a', '%')} | "
+            f"{format_value(r['mid_1e4'], digits=1, missing='n/a')} | {format_percent(r['valid_fraction'], 0, unit='%')} | {fa} |"
+        )
+    lines += ["", "| method | median rel. err | MiD x 1e4 | valid | false alarm rate |", "| --- | ---: | ---: | ---: | ---: |"]
+    for m, s in result["summary"].items():
+        lines.append(
+            f"| {m} | {format_percent(s['median_rel_err'], 1, 'n/a', '%')} | {format_value(s['mid_1e4'], digits=1, missing='n/a')} | "
+            f"{format_percent(s['valid_fraction'], 0, unit='%')} | {format_percent(s['false_alarm_rate'], 1, '-', '%')} |"
+        )
+    return "\n".join(lines) + "\n"
