@@ -25,7 +25,7 @@ import numpy as np
 
 from .results import LoomingError
 
-__all__ = ["SCHEMES", "looming_from_log_scale", "log_scale_from_looming", "looming_from_log_range_ratios"]
+__all__ = ["SCHEMES", "looming_from_log_scale", "log_scale_from_looming", "looming_from_log_range_ratios", "fit_looming"]
 
 SCHEMES = ("constant_speed", "second_order", "backward")
 
@@ -97,3 +97,73 @@ def looming_from_log_range_ratios(baselines_s: np.ndarray, log_range_ratios: np.
     if not den > 0:
         return math.nan
     return float((w * x * y).sum() / den)
+
+
+def fit_looming(
+    pairs: list[tuple[float, float, float]] | np.ndarray,
+    t_now_s: float,
+    model: str = "constant_acceleration",
+    outlier_sigma: float = 2.5,
+    iterations: int = 4,
+    noise_floor: float = 1e-4,
+) -> tuple[float, float, np.ndarray]:
+    """Looming at ``t_now_s`` fitted to several measured log range ratios (the temporal model).
+
+    Each pair ``(t_a, t_b, ell)`` is a measurement ``ell = ln(R(t_a) / R(t_b))``
+    between two frames, ``t_a < t_b <= t_now_s``.  The range near the newest
+    frame is modelled as
+
+    .. math:: R(t) / R(t_\\text{now}) = 1 - L \\tau + \\beta \\tau^2, \\qquad \\tau = t - t_\\text{now}
+
+    which is exact for a constant closing speed (``beta = 0``, the step
+    ``e^{ell} - 1 = L x`` over every baseline at once) and for a constant closing
+    acceleration ``a`` (``beta = -a / (2 R_now)``), so the fitted looming has no
+    lag while the vehicle brakes.  ``(L, beta)`` are found by Gauss-Newton with
+    Huber weights (residuals beyond ``outlier_sigma`` robust standard deviations,
+    never below ``noise_floor``, count less), ``beta`` held to 0 for
+    ``model="constant_speed"`` or fewer than three pairs, and kept small by a
+    weak prior when the pairs span too little time to tell it.
+
+    Returns
+    -------
+    (looming_per_s, beta_per_s2, weights)
+        NaN looming when no pair is usable.
+    """
+    P = np.asarray(pairs, dtype=float).reshape(-1, 3)
+    P = P[np.isfinite(P).all(axis=1) & (P[:, 1] > P[:, 0])]
+    if P.shape[0] == 0:
+        return math.nan, math.nan, np.zeros(0)
+    ta, tb, ell = P[:, 0] - t_now_s, P[:, 1] - t_now_s, P[:, 2]
+    # start: the newest pair alone, at constant speed
+    i_new = int(np.argmax(P[:, 1]))
+    x_new = float(P[i_new, 1] - P[i_new, 0])
+    L = math.expm1(float(ell[i_new])) / x_new
+    beta = 0.0
+    quad = model == "constant_acceleration" and P.shape[0] >= 3
+    w = np.ones(P.shape[0])
+    span = float(max(-ta.min(), 1e-9))
+    prior_w = noise_floor / (1.0 / span**2)  # beta ~ 1/span^2 moves ell by ~1: held unless the data say so
+    for _ in range(max(1, iterations)):
+        Da, Db = 1.0 - L * ta + beta * ta**2, 1.0 - L * tb + beta * tb**2
+        if np.any(Da <= 0) or np.any(Db <= 0):
+            return math.nan, math.nan, w
+        pred = np.log(Da) - np.log(Db)
+        r = ell - pred
+        J = np.stack([-ta / Da + tb / Db, ta**2 / Da - tb**2 / Db], axis=1)
+        s = max(1.4826 * float(np.median(np.abs(r))), noise_floor)
+        w = 1.0 / np.maximum(1.0, np.abs(r) / (outlier_sigma * s))
+        sw = np.sqrt(w)
+        if quad:
+            A = np.vstack([J * sw[:, None], [0.0, prior_w]])
+            b = np.concatenate([r * sw, [-prior_w * beta]])
+            d, *_ = np.linalg.lstsq(A, b, rcond=None)
+            L, beta = L + float(d[0]), beta + float(d[1])
+        else:
+            j0 = J[:, 0] * sw
+            den = float(j0 @ j0)
+            if not den > 0:
+                return math.nan, math.nan, w
+            L += float(j0 @ (r * sw)) / den
+        if not math.isfinite(L):
+            return math.nan, math.nan, w
+    return L, beta, w

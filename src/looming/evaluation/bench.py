@@ -147,7 +147,8 @@ def run_sequence(seq: BenchSequence, method: str, cfg: BenchConfig) -> list[dict
     for k, frame in enumerate(seq.frames):
         t0 = time.perf_counter()
         # the surface does not turn: the "encoder" slant rate is 0 (as in the paper's translation runs)
-        e = est.update(frame, float(seq.t_s[k]), slant_rate_rad_s=0.0)
+        fix = None if seq.fixation_xy is None else tuple(seq.fixation_xy[k])
+        e = est.update(frame, float(seq.t_s[k]), fixation_xy=fix, slant_rate_rad_s=0.0)
         ms = (time.perf_counter() - t0) * 1e3
         valid = bool(e.valid)
         rel = relative_error(e.looming_per_s, float(seq.looming_true_per_s[k])) if valid else math.nan

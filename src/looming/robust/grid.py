@@ -39,7 +39,9 @@ class Grid:
 
 
 @lru_cache(maxsize=16)
-def _grid(n: int, min_wavelength_px: float, max_wavelength_frac: float, n_log_radius: int, n_orient: int, pad: float) -> Grid:
+def _grid(
+    n: int, min_wavelength_px: float, max_wavelength_frac: float, n_log_radius: int, n_orient: int, pad: float, noise_wavelength_px: float = 0.0
+) -> Grid:
     """Log-polar grid for an ``n`` px window; frequencies in cycles per ``n`` px, DFT of side ``dft``.
 
     Each log-polar sample is a normalised, triangle-weighted average of the DFT
@@ -103,7 +105,9 @@ def _grid(n: int, min_wavelength_px: float, max_wavelength_frac: float, n_log_ra
     basis = np.stack([np.ones(n_orient), np.cos(2 * phi), np.sin(2 * phi)], axis=1)
     krf = kr.ravel()
     band_half = ((krf >= k_lo) & (krf <= k_hi)).astype(np.float64)
-    low_half = (krf <= k_hi).astype(np.float64)
+    # the pixel-noise test compares the cells finer than noise_wavelength_px (or the band) with the band's
+    k_noise = n / noise_wavelength_px if noise_wavelength_px > 0 else k_hi
+    low_half = (krf <= k_noise).astype(np.float64)
     band_mask = np.asarray(unpack.T @ band_half, dtype=np.float32)
     fine_mask = np.asarray(unpack.T @ (1.0 - low_half), dtype=np.float32)
     for a_ in (band_mask, fine_mask):
@@ -125,7 +129,7 @@ def min_wavelength_px(config: RobustConfig) -> float:
 def config_grid(window_px: int, config: RobustConfig) -> Grid:
     return _grid(
         int(window_px), min_wavelength_px(config), float(config.max_wavelength_frac), int(config.n_log_radius),
-        int(config.n_orient), float(config.dft_pad),
+        int(config.n_orient), float(config.dft_pad), float(config.min_wavelength_px),
     )
 
 

@@ -46,6 +46,7 @@ class SpectralMatch:
     corr: float
     valid: bool
     reason: str = ""
+    blur: tuple[float, float, float] = (0.0, 0.0, 0.0)  # fitted change of ln P at the band's finest frequency: b0, b1 cos 2phi, b2 sin 2phi
 
     def directional_log_scale(self, phi_rad: float) -> float:
         """Log magnification along image direction ``phi_rad``."""
@@ -100,6 +101,8 @@ def match_spectra(
     iterations: int = 4,
     anisotropic: bool = True,
     config: RobustConfig | None = None,
+    blur: bool | None = None,
+    max_u: float | None = None,
 ) -> SpectralMatch:
     """Fit ``Q_b(u, phi) = Q_a(u + s(phi), phi - rho - p sin 2phi + q cos 2phi) + c`` by Gauss-Newton.
 
@@ -118,6 +121,15 @@ def match_spectra(
         Fit ``p`` and ``q`` (else only ``s0``, ``rho`` and ``c``).
     config : RobustConfig, optional
         Gives ``min_spectral_overlap`` and ``max_scale_divergence`` (defaults when None).
+    blur : bool, optional
+        Also fit a change of (Gaussian-like, anisotropic) blur between the frames,
+        ``+ nu^2 (b0 + b1 cos 2phi + b2 sin 2phi)`` with ``nu`` the frequency (the log
+        of a Gaussian MTF difference): defocus and motion blur that vary from
+        frame to frame attenuate the fine scales, which the scale fit would
+        otherwise read as a change of scale.  ``config.fit_blur`` when None.
+    max_u : float, optional
+        Use only the band's samples at ``u <= max_u`` (``u = ln`` cycles per window):
+        leave out its finest part.
     """
     nan = math.nan
     cfg = config or _DEFAULT
@@ -126,14 +138,25 @@ def match_spectra(
     g = spec_b.grid
     if spec_a.grid is not g and spec_a.q.shape != spec_b.q.shape:
         raise LoomingError("spectra of different window sizes or configs")
-    qb2 = spec_b.q[:, g.band]
+    band = g.band
+    if max_u is not None:
+        stop = band.start + int(np.searchsorted(g.u[band], max_u, side="right"))
+        if stop - band.start < 4:
+            return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "the band left without its finest part is too narrow")
+        band = slice(band.start, stop)
+    qb2 = spec_b.q[:, band]
     qb = qb2.ravel()
-    ub = np.broadcast_to(g.u[g.band][None, :], qb2.shape).ravel()
+    ub = np.broadcast_to(g.u[band][None, :], qb2.shape).ravel()
     ph = np.broadcast_to(g.phi[:, None], qb2.shape).ravel()
     c2, s2 = np.broadcast_to(g.cos2, qb2.shape).ravel(), np.broadcast_to(g.sin2, qb2.shape).ravel()
     s0, p, q_, rho, c = float(init_log_scale), 0.0, 0.0, float(init_rotation_rad), 0.0
-    n_par = 5 if anisotropic else 3
+    fit_blur = cfg.fit_blur if blur is None else bool(blur)
+    n_par = (5 if anisotropic else 3) + (3 if fit_blur else 0)
     J = np.empty((qb.size, n_par))
+    if fit_blur:  # nu^2 relative to its largest value in the band, for conditioning
+        nu2 = np.exp(2.0 * (ub - float(g.u[band][-1])))
+        blur_cols = (nu2, nu2 * c2, nu2 * s2)
+    bpar = np.zeros(3)
     eye = np.eye(n_par)
     corr = nan
     n_it = max(1, iterations)
@@ -145,9 +168,10 @@ def match_spectra(
         if n_in < cfg.min_spectral_overlap * inside.size:
             return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "spectra do not overlap (scale change too large)")
         full = n_in == inside.size
-        r = qb - val - c
+        model = val + (bpar[0] * blur_cols[0] + bpar[1] * blur_cols[1] + bpar[2] * blur_cols[2]) if fit_blur else val
+        r = qb - model - c
         if it == n_it - 1:  # correlation before the last (small) step
-            a_, b_ = (val, qb) if full else (val[inside], qb[inside])
+            a_, b_ = (model, qb) if full else (model[inside], qb[inside])
             a_, b_ = a_ - a_.mean(), b_ - b_.mean()
             den = math.sqrt(float((a_ @ a_) * (b_ @ b_)))
             corr = float((a_ @ b_) / den) if den > 0 else 0.0
@@ -157,7 +181,15 @@ def match_spectra(
         if anisotropic:
             J[:, 3] = gu * c2 - gp * s2
             J[:, 4] = gu * s2 + gp * c2
+        if fit_blur:
+            J[:, n_par - 3], J[:, n_par - 2], J[:, n_par - 1] = blur_cols
         Jm, rm = (J, r) if full else (J[inside], r[inside])
+        if cfg.spectral_outlier_sigma > 0 and it > 0:
+            # Huber weights: samples that the model cannot explain (zeros of a motion blur's
+            # MTF, a reflection's spectral peak) count less
+            scale = 1.4826 * float(np.median(np.abs(rm))) + 1e-9
+            sw = np.sqrt(1.0 / np.maximum(1.0, np.abs(rm) / (cfg.spectral_outlier_sigma * scale)))
+            Jm, rm = Jm * sw[:, None], rm * sw
         H = Jm.T @ Jm
         try:
             delta = np.linalg.solve(H + (1e-12 * float(H.trace()) + 1e-300) * eye, Jm.T @ rm)
@@ -169,9 +201,11 @@ def match_spectra(
         if anisotropic:
             p += float(delta[3])
             q_ += float(delta[4])
+        if fit_blur:
+            bpar += delta[n_par - 3 :]
         if not math.isfinite(s0) or abs(s0 - init_log_scale) > cfg.max_scale_divergence:
             return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "scale match diverged")
-    return SpectralMatch(s0, p, q_, rho, c, corr, True)
+    return SpectralMatch(s0, p, q_, rho, c, corr, True, "", (float(bpar[0]), float(bpar[1]), float(bpar[2])))
 
 
 

@@ -19,6 +19,17 @@ rendered once and quantised to 8 bits like a camera's output.  The conditions:
     correspondence has little to hold on to while density still tells range.
 ``low_contrast``
     The standard frames with their contrast cut to 10 % about mid-grey.
+``handheld``
+    What a hand-held camera does to the standard approach: each frame turned by
+    0.5-2 degrees about a random axis (the fixated point jumps by up to 28 px;
+    the methods are given its true position), motion blur along that jump,
+    exposure flicker of +-10 %, sensor noise of 3 grey levels and JPEG
+    compression at quality 80.
+``small_target``
+    The texture is a disc that fills only 20 % of the window at the first frame,
+    in front of a farther background (another texture at 2.5 m that moves with
+    the camera, so it does not loom); the approach stops before the disc fills
+    90 % of the window.
 
 :func:`bench_sequences` renders the sequences of a :class:`ConditionParams`;
 :mod:`looming.evaluation.bench` runs every method over them.  Where a new
@@ -48,7 +59,7 @@ from .textures import Texture, brodatz_dir, draw_discs, make_blobs
 
 __all__ = ["CONDITIONS", "ConditionParams", "BenchSequence", "redraw_discs", "bench_sequences", "is_brodatz"]
 
-CONDITIONS = ("standard", "large_steps", "noise_blur", "roll", "dynamic_texture", "low_contrast")
+CONDITIONS = ("standard", "large_steps", "noise_blur", "roll", "dynamic_texture", "low_contrast", "handheld", "small_target")
 
 
 @dataclass(frozen=True)
@@ -77,6 +88,30 @@ class ConditionParams:
         Share of the discs redrawn every frame in ``dynamic_texture``.
     contrast : float
         Contrast factor of ``low_contrast`` (about grey 0.5).
+    shake_deg : (float, float)
+        ``handheld``: from frame to frame the camera turns about a random axis by
+        an angle drawn from this range (degrees), pulled half-way back towards the
+        fixating pose each frame (a hand that shakes but keeps aiming), so the
+        fixated point jumps by up to about ``f tan(2 deg)`` = 28 px per frame.
+    motion_blur_fraction : float
+        ``handheld``: the exposure lasts this share of the frame interval (1/120 s
+        at 30 frames per second): each frame is blurred along the image motion of
+        the fixated point by that share of its displacement.
+    flicker : float
+        ``handheld``: exposure gain ``1 +- flicker`` (uniform) per frame.
+    sensor_noise_grey_levels : float
+        ``handheld``: Gaussian sensor noise (grey levels of 255).
+    jpeg_quality : int
+        ``handheld``: every frame is JPEG-compressed at this quality.
+    target_fraction : float
+        ``small_target``: the textured target (a disc) fills this share of the
+        window at the first frame; the approach stops before it fills the window.
+    background_texture : str
+        ``small_target``: the texture behind the target (``brick`` behind ``brick``
+        targets is replaced by ``grass``).
+    background_mm : float
+        ``small_target``: the background's range; it moves with the camera (its
+        range stays), so it does not loom at all.
     seed : int
     camera, window_px, supersample, margin_px, tilt_deg, frame_period_s
         As for :class:`looming.synthetic.scenes.ApproachScene`.
@@ -94,6 +129,14 @@ class ConditionParams:
     roll_deg_per_frame: float = 5.0
     redraw_fraction: float = 0.3
     contrast: float = 0.1
+    shake_deg: tuple[float, float] = (0.5, 2.0)
+    motion_blur_fraction: float = 0.25
+    flicker: float = 0.1
+    sensor_noise_grey_levels: float = 3.0
+    jpeg_quality: int = 80
+    target_fraction: float = 0.2
+    background_texture: str = "brick"
+    background_mm: float = 2500.0
     seed: int = 0
     camera: Camera = Camera(512, 512, 800.0)
     window_px: int = 200
@@ -121,6 +164,19 @@ class ConditionParams:
         lo, hi = self.blur_px
         if not 0.0 <= lo <= hi:
             raise LoomingError(f"blur_px must be (low, high) with 0 <= low <= high, got {self.blur_px}")
+        lo, hi = self.shake_deg
+        if not 0.0 <= lo <= hi <= 10.0:
+            raise LoomingError(f"shake_deg must be (low, high) with 0 <= low <= high <= 10, got {self.shake_deg}")
+        if not 0.0 <= self.motion_blur_fraction <= 1.0:
+            raise LoomingError(f"motion_blur_fraction must be in [0, 1], got {self.motion_blur_fraction}")
+        if not 0.0 <= self.flicker < 1.0:
+            raise LoomingError(f"flicker must be in [0, 1), got {self.flicker}")
+        if not 1 <= self.jpeg_quality <= 100:
+            raise LoomingError(f"jpeg_quality must be in 1..100, got {self.jpeg_quality}")
+        if not 0.01 <= self.target_fraction <= 0.8:
+            raise LoomingError(f"target_fraction must be in [0.01, 0.8], got {self.target_fraction}")
+        if not self.background_mm > self.start_mm:
+            raise LoomingError(f"background_mm must be beyond start_mm ({self.start_mm:g}), got {self.background_mm}")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -134,7 +190,9 @@ class BenchSequence:
     """Frames of one condition with their ground truth.
 
     ``frames`` are uint8 ``(H, W)`` images; ``range_mm``, ``t_s`` and
-    ``looming_true_per_s`` (instantaneous, eq. 1) one per frame.
+    ``looming_true_per_s`` (instantaneous, eq. 1) one per frame;
+    ``fixation_xy`` the true image position of the fixated surface point per
+    frame where it moves (``handheld``), else None (the principal point).
     """
 
     condition: str
@@ -144,6 +202,7 @@ class BenchSequence:
     range_mm: np.ndarray
     looming_true_per_s: np.ndarray
     frames: list[np.ndarray] = field(repr=False)
+    fixation_xy: np.ndarray | None = field(default=None, repr=False)  # (n, 2) the fixated point per frame (None: the principal point)
 
     @property
     def log_scale_true(self) -> np.ndarray:
@@ -301,5 +360,105 @@ def bench_sequences(cfg: ConditionParams, skipped: list[str] | None = None) -> I
             t, r, L = _truth(scene)
             frames = [to_uint8(f) for f in _render_clean(cfg, scene, textures=texs)]
             yield BenchSequence("dynamic_texture", "blobs_dynamic", float(slant), t, r, L, frames)
+    extra = np.random.default_rng([cfg.seed, 1])  # the newer conditions draw apart, leaving the others' draws as they were
+    for tex_name in cfg.textures:
+        if is_brodatz(tex_name) and brodatz_dir() is None:
+            continue
+        for slant in cfg.slants_deg:
+            scene = _scene(cfg, tex_name, slant)
+            t, r, L = _truth(scene)
+            if "handheld" in conds:
+                frames, fix = _handheld(cfg, scene, extra)
+                yield BenchSequence("handheld", tex_name, float(slant), t, r, L, frames, fix)
+            if "small_target" in conds:
+                frames, n = _small_target(cfg, scene, tex_name)
+                yield BenchSequence("small_target", tex_name, float(slant), t[:n], r[:n], L[:n], frames)
 
 
+def _motion_blur(img: np.ndarray, dxy: np.ndarray) -> np.ndarray:
+    """Blur along the displacement ``dxy`` (pixels): a line kernel as long as it, normalised."""
+    import cv2
+
+    length = float(np.hypot(*dxy))
+    if length < 0.5:
+        return img
+    k = int(math.ceil(length)) | 1
+    ker = np.zeros((k, k), np.float32)
+    c = (k - 1) / 2.0
+    u = dxy / length
+    for s in np.linspace(-length / 2, length / 2, 4 * k):
+        ker[int(round(c + s * u[1])), int(round(c + s * u[0]))] += 1.0
+    return cv2.filter2D(img, -1, ker / ker.sum(), borderType=cv2.BORDER_REFLECT)
+
+
+def _handheld(cfg: ConditionParams, scene: ApproachScene, rng: np.random.Generator) -> tuple[list[np.ndarray], np.ndarray]:
+    """A shaking hand-held camera: each frame turned by a random small rotation about its centre
+    (the fixated point jumps in the image; the range to it does not change), motion-blurred
+    along the jump, with exposure flicker, sensor noise and JPEG compression.  Returns the
+    8-bit frames and the true image position of the fixated point per frame."""
+    import cv2
+
+    cam = scene.camera
+    frames, fix = [], []
+    prev_xy = None
+    shake_px = cam.focal_px * math.tan(math.radians(2.0 * cfg.shake_deg[1]))  # the offset stays below twice a step
+    half = scene.window_px / 2 + scene.margin_px + shake_px + 8
+    cx, cy = cam.principal_point
+    roi = (int(cx - half), int(cy - half), int(math.ceil(cx + half + 1)), int(math.ceil(cy + half + 1)))
+    offset = np.zeros(3)  # the camera's rotation away from the fixating pose (a rotation vector, rad)
+    for k in range(scene.n_frames):
+        t = k * scene.frame_period_s
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        offset = 0.5 * offset + math.radians(rng.uniform(*cfg.shake_deg)) * axis
+        angle = float(np.linalg.norm(offset))
+        pose = CameraPose(R_cam_from_world=rotation_about_axis(offset / angle if angle > 0 else (0.0, 0.0, 1.0), angle))
+        plane = plane_from_slant_tilt(scene.range_at(t), scene.slant_at(t), math.radians(scene.tilt_deg))
+        img = render_plane(cam, scene.texture, plane, pose=pose, supersample=scene.supersample, roi=roi)
+        xy = cam.project(pose.cam_from_world(np.array([0.0, 0.0, scene.range_at(t)])))[0]
+        if prev_xy is not None:
+            img = _motion_blur(img, cfg.motion_blur_fraction * (xy - prev_xy))
+        gain = 1.0 + rng.uniform(-cfg.flicker, cfg.flicker)
+        img = apply_effects(img, CameraEffects(gain=gain, noise_sigma=cfg.sensor_noise_grey_levels / 255.0), rng)
+        ok, buf = cv2.imencode(".jpg", to_uint8(img), [cv2.IMWRITE_JPEG_QUALITY, int(cfg.jpeg_quality)])
+        frames.append(cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE))
+        fix.append(xy)
+        prev_xy = xy
+    return frames, np.array(fix)
+
+
+def _disc_mask(diameter_mm: float) -> Texture:
+    """A sheet that is 1 inside a centred disc of ``diameter_mm`` and 0 outside (rendered, it is the
+    target's anti-aliased coverage of each pixel)."""
+    n, mm_per_px = 2048, diameter_mm / 500.0
+    yy, xx = np.mgrid[0:n, 0:n]
+    r = np.hypot(xx - (n - 1) / 2, yy - (n - 1) / 2)
+    return Texture("disc_mask", (r <= 250.0).astype(np.float32), mm_per_px, "reflect")
+
+
+def _small_target(cfg: ConditionParams, scene: ApproachScene, tex_name: str) -> tuple[list[np.ndarray], int]:
+    """A textured disc that fills ``target_fraction`` of the window at the first frame, in front
+    of a background at ``background_mm`` that moves with the camera; the sequence stops before
+    the disc fills 90 % of the window.  Returns the 8-bit frames and how many there are."""
+    from .textures import load_texture
+
+    cam = scene.camera
+    w = scene.window_px
+    d_px0 = w * math.sqrt(4.0 * cfg.target_fraction / math.pi)  # image diameter at the first frame
+    diameter_mm = d_px0 * scene.start_mm / cam.focal_px
+    mask = _disc_mask(diameter_mm)
+    bg_name = cfg.background_texture if cfg.background_texture != tex_name else "grass"
+    bg_tex = load_texture(bg_name, mm_per_px=2.5)  # printed large: one sheet covers the background
+    bg_plane = plane_from_slant_tilt(cfg.background_mm)
+    frames = []
+    for k in range(scene.n_frames):
+        t = k * scene.frame_period_s
+        R = scene.range_at(t)
+        if math.pi / 4 * (d_px0 * scene.start_mm / R) ** 2 > 0.9 * w * w:
+            break
+        plane = plane_from_slant_tilt(R, scene.slant_at(t), math.radians(scene.tilt_deg))
+        fg = render_plane(cam, scene.texture, plane, supersample=scene.supersample, roi=scene.roi)
+        cov = render_plane(cam, mask, plane, supersample=scene.supersample, roi=scene.roi, background=0.0)
+        bg = render_plane(cam, bg_tex, bg_plane, supersample=scene.supersample, roi=scene.roi)
+        frames.append(to_uint8(cov * fg + (1.0 - cov) * bg))
+    return frames, len(frames)
