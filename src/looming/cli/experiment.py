@@ -28,6 +28,7 @@ def approach(
     end_mm: float = typer.Option(400.0, "--end-mm"),
     window_px: int = typer.Option(200, "--window-px"),
     slant_rate: str = typer.Option("external", "--slant-rate", help="external (encoder, the paper's protocol) or image"),
+    camera: str = typer.Option("sharp", "--camera", help="sharp (exact float render, the default) or paper (blur, noise, 8 bits; docs/method.md)"),
     out: Path = typer.Option(Path("results/approach"), "--out", help="folder for the figures"),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
 ) -> None:
@@ -35,12 +36,13 @@ def approach(
     from ..evaluation import run_approach
     from ..evaluation.figures import plot_density, plot_looming
     from ..evaluation.reports import format_percent, format_value
+    from ..synthetic.cameras import camera_effects
     from ..synthetic.scenes import ApproachScene
 
     methods = check_methods(split_list(method, "--method"))
     scene = ApproachScene(
         texture=texture, slant_deg=slant, tilt_deg=tilt, rotation_deg_per_step=rotation_deg_per_step,
-        start_mm=start_mm, step_mm=step_mm, end_mm=end_mm, window_px=window_px,
+        start_mm=start_mm, step_mm=step_mm, end_mm=end_mm, window_px=window_px, effects=camera_effects(camera),
     )
     rendered = scene.rendered()
     results = [run_approach(rendered, m, slant_rate=slant_rate) for m in methods]  # type: ignore[arg-type]
@@ -61,25 +63,31 @@ def approach(
     typer.echo(f"figures in {out}/")
 
 
-def run_suite_with_progress(textures: list[str], methods: list[str], quiet: bool, **scene_kw):
+def run_suite_with_progress(textures: list[str], methods: list[str], quiet: bool, hindsight: bool = False, **scene_kw):
     """:func:`looming.evaluation.run_suite` with a transient progress bar (unless ``quiet``)."""
+    from ..core.methods import parse_method_spec
     from ..evaluation import run_suite, suite_cases
 
-    total = len(textures) * len(suite_cases()) * len(methods)
+    per_case = len(methods) + (sum(parse_method_spec(m)[0] == "paper" for m in methods) if hindsight else 0)
+    total = len(textures) * len(suite_cases()) * per_case
     bar = progress_bar(None if not quiet else False, total, "suite", transient=True)
     try:
-        return run_suite(textures, methods, keep_results=True, progress=(lambda _r: bar.advance(bar.task_ids[0])) if bar else None, **scene_kw)
+        return run_suite(textures, methods, keep_results=True, hindsight=hindsight,
+                         progress=(lambda _r: bar.advance(bar.task_ids[0])) if bar else None, **scene_kw)
     finally:
         if bar is not None:
             bar.stop()
 
 
-def scene_options(start_mm: float, step_mm: float, end_mm: float, window_px: int) -> dict:
-    """The approach of every suite row (the paper's: 1000 -> 400 mm in 20 mm steps, 200 px)."""
+def scene_options(start_mm: float, step_mm: float, end_mm: float, window_px: int, camera: str = "sharp") -> dict:
+    """The approach of every suite row (the paper's: 1000 -> 400 mm in 20 mm steps, 200 px), seen by ``camera``."""
+    from ..synthetic.cameras import camera_effects
     from ..synthetic.scenes import ApproachScene
 
-    ApproachScene(texture="blobs", start_mm=start_mm, step_mm=step_mm, end_mm=end_mm, window_px=window_px)  # fail now, not after rendering
-    return {"start_mm": start_mm, "step_mm": step_mm, "end_mm": end_mm, "window_px": window_px}
+    kw = {"start_mm": start_mm, "step_mm": step_mm, "end_mm": end_mm, "window_px": window_px}
+    effects = camera_effects(camera)
+    ApproachScene(texture="blobs", **kw)  # fail now, not after rendering
+    return {**kw, "effects": effects} if effects is not None else kw
 
 
 @experiment_app.command("suite")
@@ -90,6 +98,8 @@ def suite(
     start_mm: float = typer.Option(1000.0, "--start-mm", help="range of the first frame of every approach"),
     step_mm: float = typer.Option(20.0, "--step-mm"),
     end_mm: float = typer.Option(400.0, "--end-mm"),
+    camera: str = typer.Option("sharp", "--camera", help="sharp (exact float render, the default) or paper (blur, noise, 8 bits; docs/method.md)"),
+    hindsight: bool = typer.Option(False, "--hindsight", help="after each paper variant, a row with its best fixed threshold in hindsight (reads the truth: an upper bound)"),
     out: Optional[Path] = typer.Option(None, "--out", help="folder for suite.json, suite.md and figures"),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
@@ -103,9 +113,9 @@ def suite(
     texs = split_list(textures, "--textures") if textures is not None else embedded_texture_names() + brodatz_names()
     for t in texs:
         load_texture(t)  # fail early on an unknown texture
-    kw = scene_options(start_mm, step_mm, end_mm, window_px)
-    rows, results = run_suite_with_progress(texs, methods, quiet=as_json, **kw)
-    payload = {"rows": [r.to_dict() for r in rows]}
+    kw = scene_options(start_mm, step_mm, end_mm, window_px, camera)
+    rows, results = run_suite_with_progress(texs, methods, quiet=as_json, hindsight=hindsight, **kw)
+    payload = {"rows": [r.to_dict() for r in rows], "camera": camera}
     if out is not None:
         atomic_write_json(out / "suite.json", payload)
         atomic_write_text(out / "suite.md", suite_table_markdown(rows))

@@ -29,9 +29,12 @@ SLANT_RATE_SOURCES = ("external", "image")
 class ApproachResult:
     """Frames and summary of one approach, as the JSON of ``looming experiment approach``.
 
-    ``densities`` holds one areal texture density per frame for the figures
+    ``densities`` holds one regional texture density per frame for the figures
     (figs. 7-8): the paper's ``gamma`` (primitives per pixel) when the method
-    reports it, else ``density ** 2`` (relative; both scale as ``R^2``).
+    reports it, its transitions per pixel with the transitions reading, else
+    ``density ** 2`` (relative); ``density_power`` is the power of the range it
+    follows (2 for the areal densities, 1 for the transitions).  Neither is in
+    the JSON.
     """
 
     texture: str
@@ -41,11 +44,20 @@ class ApproachResult:
     frames: list[dict[str, Any]]
     summary: dict[str, float]
     densities: list[float] = field(default_factory=list)
+    density_power: float = 2.0
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
         d.pop("densities")
+        d.pop("density_power")
         return json_safe(d)
+
+
+def regional_density(extras: dict[str, Any], density: float) -> tuple[float, float]:
+    """``(density, power of R it follows)`` of one estimate, for the figures (see :class:`ApproachResult`)."""
+    if extras.get("count_reading") == "transitions":
+        return float(extras["transitions_per_px"]), 1.0
+    return float(extras.get("gamma_per_px", density**2)), 2.0
 
 
 def run_approach(
@@ -76,6 +88,7 @@ def run_approach(
     est = LoomingEstimator(scene.camera, scene.window_px, method=method, **options)
     frames: list[dict[str, Any]] = []
     densities: list[float] = []
+    power = 2.0
     for fr in scene.frames():
         rate = fr.slant_rate_rad_s if slant_rate == "external" else None
         e = est.update(fr.image, fr.t_s, slant_rate_rad_s=rate)
@@ -90,13 +103,14 @@ def run_approach(
                 "reason": e.reason,
             }
         )
-        densities.append(float(e.extras.get("gamma_per_px", e.density**2)))
+        dens, power = regional_density(e.extras, e.density)
+        densities.append(dens)
         if progress is not None:
             progress(fr.index)
     name = scene.texture.name if hasattr(scene.texture, "name") else str(scene.texture)
     return ApproachResult(
         texture=name, slant_deg=float(scene.slant_deg), rotation_deg_per_step=float(scene.rotation_deg_per_step),
-        method=method, frames=frames, summary=summarize_approach_frames(frames), densities=densities,
+        method=method, frames=frames, summary=summarize_approach_frames(frames), densities=densities, density_power=power,
     )
 
 

@@ -69,7 +69,8 @@ def plot_looming(results: ApproachResult | Sequence[ApproachResult], path: str |
 
 
 def plot_density(result: ApproachResult, path: str | Path) -> Path:
-    """Texture density against range, log-log, with the ``R^2`` law through the first frame (figs. 7-8)."""
+    """Texture density against range, log-log, with its law through the first frame (figs. 7-8):
+    ``R^2`` for a count of primitives, ``R`` for transitions per unit length (``result.density_power``)."""
     plt = _plt()
     rng = np.array([f["range_mm"] for f in result.frames])
     dens = np.array(result.densities, dtype=float)
@@ -78,11 +79,18 @@ def plot_density(result: ApproachResult, path: str | Path) -> Path:
     ax.loglog(rng[ok], dens[ok], "o", ms=4, label="measured density")
     if ok.sum() >= 2:
         slope, icpt = np.polyfit(np.log(rng[ok]), np.log(dens[ok]), 1)
-        ref = dens[ok][0] * (rng[ok] / rng[ok][0]) ** 2
-        ax.loglog(rng[ok], ref, "k--", lw=1, label="R^2 law")
-        ax.set_title(f"{result.texture}: density vs range (fitted exponent {slope:.2f})", fontsize=10)
+        pw = result.density_power
+        ref = dens[ok][0] * (rng[ok] / rng[ok][0]) ** pw
+        ax.loglog(rng[ok], ref, "k--", lw=1, label="R law" if pw == 1 else f"R^{pw:g} law")
+        ax.set_title(f"{result.texture}: density vs range (fitted exponent {slope:.2f}, law {pw:g})", fontsize=10)
     ax.set_xlabel("range R (mm)")
-    ax.set_ylabel("texture density (primitives / px)" if result.method == "paper" else f"density ({result.method})")
+    if result.method == "paper":
+        ax.set_ylabel("texture density (primitives / px)")
+    elif result.method.startswith("paper:"):
+        ylab = "transitions / px of row and column" if result.density_power == 1 else "texture density (primitives / px)"
+        ax.set_ylabel(f"{ylab}\n({result.method})", fontsize=8)
+    else:
+        ax.set_ylabel(f"density ({result.method})")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return _save(fig, path)
@@ -144,7 +152,18 @@ def suite_figures(results: Sequence[ApproachResult], out: str | Path) -> list[Pa
         if slant == 0 and not rot:
             paper = [r for r in rs if r.method == "paper"] or rs
             paths.append(plot_density(paper[0], out / "figures" / f"density_{tex}.png"))
+            # every other variant of the paper's method: its own density figure
+            for r in rs:
+                if r.method.startswith("paper:"):
+                    paths.append(plot_density(r, out / "figures" / f"density_{tex}_{_file_tag(r.method)}.png"))
     return paths
+
+
+def _file_tag(method: str) -> str:
+    """A method spec as a file-name fragment: ``paper:count=transitions`` -> ``paper_count-transitions``."""
+    import re
+
+    return re.sub(r"[^A-Za-z0-9.+-]+", "_", method.replace("=", "-")).strip("_")
 
 
 def plot_robust_vs_paper(path: str | Path, texture: str = "gravel", slant_deg: float = 45.0) -> Path:

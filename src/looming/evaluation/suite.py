@@ -44,25 +44,41 @@ def run_suite(
     window_px: int = 200,
     progress: Any = None,
     keep_results: bool = False,
+    hindsight: bool = False,
     **scene_kw: Any,
 ) -> tuple[list[SuiteRow], list[ApproachResult]]:
     """Run the matrix textures x cases x methods; each sequence is rendered once per case
-    and fed to every method.  Returns the rows (and the full results when ``keep_results``)."""
+    and fed to every method.  Returns the rows (and the full results when ``keep_results``).
+
+    With ``hindsight``, every variant of the paper's method is followed by a row
+    with the best fixed threshold in hindsight for that approach
+    (:func:`looming.evaluation.hindsight.best_fixed_threshold`: it reads the
+    truth, an upper bound), labelled ``<spec with threshold=t> (hindsight)``.
+    ``scene_kw`` go to :class:`ApproachScene` (``effects=`` for a camera, ...).
+    """
+    from ..core.methods import parse_method_spec
+    from .hindsight import best_fixed_threshold
+
     cases = list(cases or suite_cases())
     methods = list(methods)
     rows: list[SuiteRow] = []
     results: list[ApproachResult] = []
+
+    def add(res: ApproachResult, slant: float, rot: float) -> None:
+        rows.append(SuiteRow(res.texture, slant, rot, res.method, **res.summary))  # type: ignore[arg-type]
+        if keep_results:
+            results.append(res)
+        if progress is not None:
+            progress(rows[-1])
+
     for tex in textures:
         for slant, rot in cases:
             scene = ApproachScene(texture=tex, slant_deg=slant, rotation_deg_per_step=rot, window_px=window_px, **scene_kw)
             rendered = scene.rendered()  # render once, feed every method
             for m in methods:
-                res = run_approach(rendered, m)  # type: ignore[arg-type]
-                rows.append(SuiteRow(res.texture, slant, rot, m, **res.summary))  # type: ignore[arg-type]
-                if keep_results:
-                    results.append(res)
-                if progress is not None:
-                    progress(rows[-1])
+                add(run_approach(rendered, m), slant, rot)  # type: ignore[arg-type]
+                if hindsight and parse_method_spec(m)[0] == "paper":
+                    add(best_fixed_threshold(rendered, m).result, slant, rot)
     return rows, results
 
 

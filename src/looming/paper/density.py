@@ -5,10 +5,23 @@ spurious texture lines with a threshold, and counts texture primitives over
 the window (the regional density ``gamma``) and along radial lines through
 the fixation point (the 1-D directional densities ``D(phi)``).
 
-Which exponent goes with which count (``NOTES.md``): a count of texture
-primitives (connected edge components) per unit image area scales as
-``R^2 / cos(theta)``, so eq. (13) with its factor 1/2 applies; a count of
-crossings per unit length along a line scales as ``R``.
+The paper says only that primitives are counted "by detecting the gray level
+changes in the window and also along the radial lines".  Both readings are
+here (``PaperDensityConfig.count``), each with its own exponent (``NOTES.md``):
+
+* ``"components"`` (the default): 8-connected components of the binary edge
+  image per unit window area, a count of texture primitives; it scales as
+  ``R^2 / cos(theta)``, so eq. (13) with its factor 1/2 applies;
+* ``"transitions"``: grey-level changes (0 -> 1) of the binary edge image along
+  every row and every column of the window, per unit length; a count of
+  crossings per unit length scales as ``R`` (times a function of slant and
+  tilt), so the looming is ``-d ln(rho)/dt`` without the 1/2
+  (:func:`looming.paper.method.looming_transitions`).
+
+The threshold is the paper's fixed one (``threshold_rule="fixed"``, 0.15) or
+an experimenter's rule applied once per run to the *first* frame's Sobel
+magnitude (``"percentile"``, ``"otsu"``; :func:`threshold_from_window`), never
+to anything but that image.
 """
 
 from __future__ import annotations
@@ -23,12 +36,22 @@ from ..core.results import LoomingError
 __all__ = [
     "PaperDensityConfig",
     "PaperDensity",
+    "COUNT_READINGS",
+    "THRESHOLD_RULES",
     "sobel_magnitude",
     "edge_map",
     "count_primitives",
+    "row_column_transitions",
     "radial_line_crossings",
+    "otsu_threshold",
+    "threshold_from_window",
     "paper_density",
 ]
+
+#: The two readings of "counting primitives by detecting gray level changes".
+COUNT_READINGS = ("components", "transitions")
+#: How the threshold is set: the paper's fixed value, or a rule on the run's first frame.
+THRESHOLD_RULES = ("fixed", "percentile", "otsu")
 
 
 @dataclass(frozen=True)
@@ -40,7 +63,22 @@ class PaperDensityConfig:
     threshold : float
         Fixed threshold on the Sobel magnitude, in grey levels of a 0..1 image
         per pixel (the Sobel response is divided by 4, so that a sharp unit step
-        gives 1).  The paper's threshold is fixed; so is this one.
+        gives 1).  The paper's threshold is fixed; so is this one.  Used by
+        ``threshold_rule="fixed"`` only.
+    threshold_rule : {"fixed", "percentile", "otsu"}
+        ``"fixed"``: ``threshold`` (the paper as printed).  ``"percentile"``:
+        the ``threshold_percentile``-th percentile of the Sobel magnitude in the
+        window of the run's first frame, so that the strongest
+        ``100 - threshold_percentile`` % of its pixels are edges.  ``"otsu"``:
+        Otsu's threshold of that magnitude's histogram.  A rule is applied once
+        per run, to the first frame only, and the threshold then stays fixed
+        (an experimenter setting it by looking at the first image).
+    threshold_percentile : float
+        The percentile of ``threshold_rule="percentile"``, in (0, 100).
+    count : {"components", "transitions"}
+        The regional density: 8-connected components per pixel of window
+        (``R^2`` law, eq. 13) or 0 -> 1 transitions of the binary image along
+        the window's rows and columns per pixel of line (``R`` law).
     n_lines : int
         Number of radial lines through the fixation point, evenly spaced over
         ``[0, pi)``; a multiple of 4 so that every line has an orthogonal partner.
@@ -62,10 +100,19 @@ class PaperDensityConfig:
     margin_px: int = 16
     lines_per_direction: int = 1
     max_slant_deg: float = 75.0
+    threshold_rule: str = "fixed"
+    threshold_percentile: float = 80.0
+    count: str = "components"
 
     def __post_init__(self) -> None:
         if not np.isfinite(self.threshold) or self.threshold <= 0:
             raise LoomingError(f"threshold must be positive, got {self.threshold!r}")
+        if self.threshold_rule not in THRESHOLD_RULES:
+            raise LoomingError(f"threshold_rule must be one of {', '.join(THRESHOLD_RULES)}, got {self.threshold_rule!r}")
+        if not (np.isfinite(self.threshold_percentile) and 0 < self.threshold_percentile < 100):
+            raise LoomingError(f"threshold_percentile must be in (0, 100), got {self.threshold_percentile!r}")
+        if self.count not in COUNT_READINGS:
+            raise LoomingError(f"count must be one of {', '.join(COUNT_READINGS)}, got {self.count!r}")
         if self.n_lines < 4 or self.n_lines % 4:
             raise LoomingError(f"n_lines must be a multiple of 4 (>= 4), got {self.n_lines!r}")
         if self.lines_per_direction < 1:
@@ -79,13 +126,23 @@ class PaperDensityConfig:
 @dataclass(frozen=True)
 class PaperDensity:
     """Regional density ``gamma`` (primitives per pixel), the number counted,
-    the radial-line angles (rad) and their crossing densities (crossings per pixel)."""
+    the radial-line angles (rad) and their crossing densities (crossings per pixel),
+    the fraction of edge pixels, the transitions per pixel along the window's rows and
+    along its columns, and the threshold used."""
 
     gamma: float
     count: int
     angles_rad: np.ndarray
     directional: np.ndarray
     edge_fraction: float
+    transitions_rows: float = float("nan")
+    transitions_cols: float = float("nan")
+    threshold: float = float("nan")
+
+    @property
+    def transitions(self) -> float:
+        """Transitions per pixel of line, over the rows and the columns together (the ``R`` law)."""
+        return 0.5 * (self.transitions_rows + self.transitions_cols)
 
 
 def sobel_magnitude(gray: np.ndarray) -> np.ndarray:
@@ -119,6 +176,73 @@ def count_primitives(edges_with_margin: np.ndarray, margin_px: int) -> int:
     return int(inside.sum())
 
 
+def row_column_transitions(edges_with_margin: np.ndarray, margin_px: int) -> tuple[float, float]:
+    """Grey-level changes 0 -> 1 of a binary image along every row and every column of the window.
+
+    ``edges_with_margin`` is the window grown by ``margin_px`` on every side.  A
+    change is counted where its edge pixel (the 1) lies inside the window, the
+    pixel before it possibly in the margin: each run of edge pixels along a line
+    counts once, by its start, in the window that holds its start, so that the
+    count of a window is unbiased (with no margin a run that starts on the
+    window's first pixel counts too).  Returns transitions per pixel of line
+    length along the rows and along the columns.
+
+    For an isotropic surface texture with ``kappa`` edge crossings per unit
+    surface length, the density along image direction ``phi`` is
+    ``(kappa R / f) sqrt(cos^2(phi - tau) / cos^2(theta) + sin^2(phi - tau))``
+    (:mod:`looming.paper.slant`): it scales as ``R``, not ``R^2``.
+    """
+    e = np.asarray(edges_with_margin, dtype=bool)
+    m = int(margin_px)
+    h, w = e.shape[0] - 2 * m, e.shape[1] - 2 * m
+    if h < 1 or w < 1:
+        raise LoomingError(f"window of {e.shape} is too small for a margin of {m} px")
+    rows = e[m : m + h]  # the window's rows, margin columns kept
+    cols = e[:, m : m + w]
+    if m:
+        r = int(np.count_nonzero(rows[:, m : m + w] & ~rows[:, m - 1 : m + w - 1]))
+        c = int(np.count_nonzero(cols[m : m + h] & ~cols[m - 1 : m + h - 1]))
+    else:
+        r = int(np.count_nonzero(rows[:, 1:] & ~rows[:, :-1]) + np.count_nonzero(rows[:, 0]))
+        c = int(np.count_nonzero(cols[1:] & ~cols[:-1]) + np.count_nonzero(cols[0]))
+    return r / float(h * w), c / float(h * w)
+
+
+def otsu_threshold(values: np.ndarray, bins: int = 256) -> float:
+    """Otsu's threshold of ``values``: the level that maximises the between-class variance
+    of a ``bins``-bin histogram over ``[0, max]`` (NaN when every value is the same)."""
+    v = np.asarray(values, dtype=np.float64).ravel()
+    top = float(v.max()) if v.size else 0.0
+    if not np.isfinite(top) or top <= 0 or float(v.min()) == top:
+        return float("nan")
+    hist, edges = np.histogram(v, bins=bins, range=(0.0, top))
+    p = hist / float(hist.sum())
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    omega = np.cumsum(p)
+    mu = np.cumsum(p * centres)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        between = (mu[-1] * omega - mu) ** 2 / (omega * (1.0 - omega))
+    between[~np.isfinite(between)] = -1.0
+    return float(edges[int(np.argmax(between)) + 1])
+
+
+def threshold_from_window(window: np.ndarray, config: PaperDensityConfig) -> float:
+    """The threshold ``config`` gives for a grey window: the fixed one, or its rule on this image alone.
+
+    ``window`` is the measuring window (no margin) of the run's first frame, on
+    the 0..1 grey scale.  The rule reads nothing but these pixels.  NaN when the
+    rule cannot be applied (a flat window: no magnitude to take a level from).
+    """
+    if config.threshold_rule == "fixed":
+        return float(config.threshold)
+    mag = sobel_magnitude(window)
+    if config.threshold_rule == "percentile":
+        t = float(np.percentile(mag, config.threshold_percentile))
+    else:
+        t = otsu_threshold(mag)
+    return t if np.isfinite(t) and t > 0 else float("nan")
+
+
 def radial_line_crossings(edges: np.ndarray, n_lines: int, lines_per_direction: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """Crossing densities along ``n_lines`` radial lines through the window centre.
 
@@ -150,16 +274,24 @@ def radial_line_crossings(edges: np.ndarray, n_lines: int, lines_per_direction: 
     return angles, dens
 
 
-def paper_density(window_with_margin: np.ndarray, config: PaperDensityConfig = PaperDensityConfig()) -> PaperDensity:
+def paper_density(
+    window_with_margin: np.ndarray, config: PaperDensityConfig = PaperDensityConfig(), threshold: float | None = None
+) -> PaperDensity:
     """The paper's regional and directional densities of one window.
 
     ``window_with_margin`` is the grey window grown by ``config.margin_px``
-    on every side.
+    on every side.  ``threshold`` overrides ``config.threshold`` (the value a
+    threshold rule set on the run's first frame).  Both regional densities are
+    measured: the components ``gamma`` and the row and column transitions.
     """
+    thr = float(config.threshold if threshold is None else threshold)
+    if not np.isfinite(thr) or thr <= 0:
+        raise LoomingError(f"threshold must be positive, got {threshold!r}")
     m = config.margin_px
-    edges_all = edge_map(window_with_margin, config.threshold)
+    edges_all = edge_map(window_with_margin, thr)
     edges = edges_all[m : edges_all.shape[0] - m, m : edges_all.shape[1] - m] if m else edges_all
     count = count_primitives(edges_all, m)
+    t_rows, t_cols = row_column_transitions(edges_all, m)
     area = float(edges.size)
     angles, dirs = radial_line_crossings(edges, config.n_lines, config.lines_per_direction)
     return PaperDensity(
@@ -168,4 +300,7 @@ def paper_density(window_with_margin: np.ndarray, config: PaperDensityConfig = P
         angles_rad=angles,
         directional=dirs,
         edge_fraction=float(edges.mean()),
+        transitions_rows=t_rows,
+        transitions_cols=t_cols,
+        threshold=thr,
     )

@@ -2,7 +2,9 @@
 
 :class:`PaperMethod` is a thin stateful shell around the pure functions of
 :mod:`looming.paper.density` and :mod:`looming.paper.slant` and
-:func:`looming_eq13`.
+:func:`looming_eq13` (the components reading, the default) or
+:func:`looming_transitions` (the transitions reading).  Its defaults are the
+paper as printed: a fixed threshold of 0.15, connected components, no averaging.
 """
 
 from __future__ import annotations
@@ -18,10 +20,10 @@ from ..core.geometry import Camera
 from ..core.image import extract_window
 from ..core.options import config_from_options
 from ..core.results import LoomingError, LoomingEstimate
-from .density import PaperDensityConfig, paper_density
+from .density import PaperDensityConfig, paper_density, threshold_from_window
 from .slant import paper_slant_from_directional
 
-__all__ = ["PaperMethod", "PaperConfig", "looming_eq13"]
+__all__ = ["PaperMethod", "PaperConfig", "looming_eq13", "looming_transitions", "transition_slant_gain"]
 
 
 def looming_eq13(
@@ -50,16 +52,66 @@ def looming_eq13(
     slant_rate_rad_s : float, optional
         External slant rate (takes precedence over ``dslant_rad``).
     """
+    rate = _slant_rate(dt_s, dslant_rad, slant_rate_rad_s)
+    tan_t = math.tan(slant_rad) if math.isfinite(slant_rad) else 0.0
+    return -0.5 * dln_gamma / dt_s + 0.5 * tan_t * rate  # eq. 13 (corrected eq. 11)
+
+
+def _slant_rate(dt_s: float, dslant_rad: float | None, slant_rate_rad_s: float | None) -> float:
     if not dt_s > 0:
         raise LoomingError(f"dt_s must be positive, got {dt_s!r}")
     if slant_rate_rad_s is not None:
-        rate = float(slant_rate_rad_s)
-    elif dslant_rad is not None:
-        rate = float(dslant_rad) / dt_s
-    else:
-        rate = 0.0
-    tan_t = math.tan(slant_rad) if math.isfinite(slant_rad) else 0.0
-    return -0.5 * dln_gamma / dt_s + 0.5 * tan_t * rate  # eq. 13 (corrected eq. 11)
+        return float(slant_rate_rad_s)
+    if dslant_rad is not None:
+        return float(dslant_rad) / dt_s
+    return 0.0
+
+
+def transition_slant_gain(slant_rad: float, tilt_rad: float) -> float:
+    """``d ln h / d theta`` of the row-and-column transition density ``rho = (kappa R / f) h(theta, tau)``.
+
+    Along image direction ``phi`` the crossings per pixel are
+    ``(kappa R / f) g(phi - tau)`` with
+    ``g(psi) = sqrt(cos^2 psi / cos^2 theta + sin^2 psi)`` (:mod:`looming.paper.slant`);
+    the rows (``phi = 0``) and columns (``phi = pi/2``) together give
+    ``h = (g(-tau) + g(pi/2 - tau)) / 2``, and
+
+    .. math:: \frac{\partial \ln h}{\partial \theta} = \frac{\sum_i \cos^2\psi_i \sin\theta / (\cos^3\theta \, g_i)}{\sum_i g_i}
+
+    With the tilt along the columns (``tau = pi/2``) this is ``tan(theta) / (1 + cos(theta))``,
+    close to eq. (13)'s ``tan(theta) / 2`` at small slants.  0 when the slant is 0 or not finite.
+    """
+    if not (math.isfinite(slant_rad) and math.isfinite(tilt_rad)) or slant_rad == 0.0:
+        return 0.0
+    c, sn = math.cos(slant_rad), math.sin(slant_rad)
+    num = den = 0.0
+    for psi in (-tilt_rad, 0.5 * math.pi - tilt_rad):
+        cp2 = math.cos(psi) ** 2
+        g = math.sqrt(cp2 / (c * c) + (1.0 - cp2))
+        num += cp2 * sn / (c**3 * g)
+        den += g
+    return num / den
+
+
+def looming_transitions(
+    dln_rho: float, dt_s: float, slant_rad: float, tilt_rad: float,
+    dslant_rad: float | None = None, slant_rate_rad_s: float | None = None,
+) -> float:
+    """Looming from the relative change of the row-and-column transition density ``rho``.
+
+    ``rho = (kappa R / f) h(theta, tau)`` scales as ``R`` (``NOTES.md``: crossings per
+    unit length), not as ``R^2`` like the count of primitives of eq. (11), so
+    the factor 1/2 of eq. (13) becomes 1 and the slant term follows from ``h``
+    (:func:`transition_slant_gain`):
+
+    .. math:: L = -\frac{d\rho/dt}{\rho} + \frac{\partial \ln h}{\partial \theta} \frac{d\theta}{dt}
+
+    Parameters as :func:`looming_eq13`, with ``dln_rho = ln(rho_k) - ln(rho_{k-1})``
+    and the tilt ``tilt_rad`` (rad, image direction in which the surface recedes).
+    """
+    rate = _slant_rate(dt_s, dslant_rad, slant_rate_rad_s)
+    gain = transition_slant_gain(slant_rad, tilt_rad) if rate else 0.0
+    return -dln_rho / dt_s + gain * rate
 
 
 @dataclass(frozen=True)
@@ -69,8 +121,10 @@ class PaperConfig:
     Attributes
     ----------
     density : PaperDensityConfig
-        Sobel threshold, number of radial lines, labelling margin (its fields
-        are options of the method by their own names: ``threshold=0.2``).
+        Sobel threshold and its rule, the count reading, number of radial
+        lines, labelling margin (its fields are options of the method by their
+        own names: ``threshold=0.2``, ``threshold_rule="percentile"``,
+        ``count="transitions"``).
     average : int
         Causal moving average over this many raw looming values (1: none; the
         paper averages every three points for its fig. 14).
@@ -108,9 +162,18 @@ class PaperMethod:
 
     Notes
     -----
-    ``density`` of each estimate is ``sqrt(gamma / gamma_first)`` over the
-    run; the paper's own regional density ``gamma`` (primitives per pixel)
-    and the count are in ``extras`` (``gamma_per_px``, ``count``).
+    ``density`` of each estimate is the relative linear density of the run:
+    ``sqrt(gamma / gamma_first)`` with the components reading,
+    ``rho / rho_first`` with the transitions reading.  ``extras`` hold both
+    regional densities of the frame (``gamma_per_px``, primitives per pixel;
+    ``transitions_per_px``, transitions per pixel of row and column), the
+    number of primitives (``count``), the reading used (``count_reading``)
+    and the threshold in use (``threshold``).
+
+    A threshold rule (``threshold_rule`` other than ``"fixed"``) is applied to
+    the first frame the method sees after :meth:`reset` whose window holds
+    finite, non-flat pixels, and then kept for the run: frames after an
+    invalid one restart the differences but keep the threshold.
     """
 
     name = "paper"
@@ -121,41 +184,70 @@ class PaperMethod:
         self.reset()
 
     def reset(self) -> None:
-        self._prev: tuple[float, float, float] | None = None  # (t, ln gamma, slant)
-        self._ln_gamma_first = math.nan
+        """Start a new run: forget the densities and the threshold a rule had set."""
+        self._threshold = math.nan
+        self._restart()
+
+    def _restart(self) -> None:
+        """Start the differences again (after an invalid frame); the run's threshold stays."""
+        self._prev: tuple[float, float, float] | None = None  # (t, ln density, slant)
+        self._ln_first = math.nan
         self._raw: deque[float] = deque(maxlen=self.config.average)
+
+    @property
+    def threshold(self) -> float:
+        """The threshold of the run (NaN until a rule has set it from the first frame)."""
+        return float(self.config.density.threshold) if self.config.density.threshold_rule == "fixed" else self._threshold
 
     def update(self, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], slant_rate_rad_s: float | None) -> LoomingEstimate:
         cfg = self.config
         win = extract_window(gray, fixation_xy, self.window_px, cfg.density.margin_px)
         if win is None:
-            self.reset()  # the run of densities is broken: start again
+            self._restart()  # the run of densities is broken: start again
             return LoomingEstimate.invalid(t_s, "window leaves the image", self.name)
         if not np.all(np.isfinite(win)):
-            self.reset()
+            self._restart()
             return LoomingEstimate.invalid(t_s, "window holds NaN or infinite pixels", self.name)
-        d = paper_density(win, cfg.density)
+        thr = self.threshold
+        if not math.isfinite(thr):  # a rule, and this is the run's first usable frame: set it from this image alone
+            m = cfg.density.margin_px
+            thr = threshold_from_window(win[m : win.shape[0] - m, m : win.shape[1] - m] if m else win, cfg.density)
+            if not math.isfinite(thr):
+                self._restart()
+                return LoomingEstimate.invalid(
+                    t_s, f"cannot set the threshold ({cfg.density.threshold_rule}) from a flat window", self.name,
+                )
+            self._threshold = thr
+        d = paper_density(win, cfg.density, threshold=thr)
         sl = paper_slant_from_directional(d.angles_rad, d.directional)
-        extras = {"count": d.count, "gamma_per_px": d.gamma, "edge_fraction": d.edge_fraction}
-        if d.count < cfg.min_count:
-            self.reset()
+        reading = cfg.density.count
+        extras = {
+            "count": d.count, "gamma_per_px": d.gamma, "transitions_per_px": d.transitions,
+            "edge_fraction": d.edge_fraction, "threshold": thr, "count_reading": reading,
+        }
+        if d.count < cfg.min_count or (reading == "transitions" and not d.transitions > 0):
+            self._restart()
             return LoomingEstimate.invalid(
                 t_s, f"too little texture in the window ({d.count} primitives < {cfg.min_count})", self.name, extras=extras,
             )
         slant = min(sl.slant_rad, math.radians(cfg.density.max_slant_deg)) if sl.valid else 0.0
         tilt = sl.tilt_rad if sl.valid else math.nan
-        ln_g = math.log(d.gamma)
-        if not math.isfinite(self._ln_gamma_first):
-            self._ln_gamma_first = ln_g
-        density = math.exp(0.5 * (ln_g - self._ln_gamma_first))
-        prev, self._prev = self._prev, (t_s, ln_g, slant)
+        # the regional density and the power of R it follows: gamma ~ R^2 (eq. 11), rho ~ R
+        ln_d, power = (math.log(d.gamma), 2.0) if reading == "components" else (math.log(d.transitions), 1.0)
+        if not math.isfinite(self._ln_first):
+            self._ln_first = ln_d
+        density = math.exp((ln_d - self._ln_first) / power)  # relative linear density (the contract)
+        prev, self._prev = self._prev, (t_s, ln_d, slant)
         if prev is None:
             return LoomingEstimate.invalid(t_s, "need a second frame", self.name, slant_rad=slant, tilt_rad=tilt, density=density, extras=extras)
         dt = t_s - prev[0]
         rate = slant_rate_rad_s
         dslant = (slant - prev[2]) if (cfg.use_image_slant_rate and rate is None) else None
         mid_slant = 0.5 * (slant + prev[2]) if rate is None else slant
-        raw = looming_eq13(ln_g - prev[1], dt, mid_slant, dslant, rate)
+        if reading == "components":
+            raw = looming_eq13(ln_d - prev[1], dt, mid_slant, dslant, rate)
+        else:
+            raw = looming_transitions(ln_d - prev[1], dt, mid_slant, tilt, dslant, rate)
         self._raw.append(raw)
         L = float(np.mean(self._raw))
         conf = float(min(1.0, d.count / (4.0 * cfg.min_count)))

@@ -3,10 +3,12 @@
 * :mod:`.textures`: scikit-image photos, synthetic printed patterns, image
   files, the Brodatz plates (read from ``../shared``, never copied);
 * :mod:`.render`: exact box-integral rendering of textured planes, camera effects;
+* :mod:`.cameras`: named cameras (``sharp``, today's; ``paper``, the paper's);
 * :mod:`.scenes`: the paper's fixated approach and a free (non-fixating) camera;
 * :mod:`.conditions`: the benchmark's conditions rendered from them.
 """
 
+from .cameras import CAMERAS, PAPER_CAMERA, camera_effects, camera_names
 from .render import CameraEffects, apply_effects, render_plane, to_uint8
 from .scenes import (
     DEFAULT_CAMERA,
@@ -26,6 +28,10 @@ from .textures import (
 )
 
 __all__ = [
+    "CAMERAS",
+    "PAPER_CAMERA",
+    "camera_effects",
+    "camera_names",
     "CameraEffects",
     "apply_effects",
     "render_plane",

@@ -9,8 +9,9 @@ not alias when the texture is minified.  With the texture magnified (the usual
 case in the experiments) level 0 alone is read and the only approximation is
 the sub-sampling of the box integral.
 
-Optional camera effects (defocus blur, gain/offset, Gaussian noise) are
-applied afterwards by :func:`apply_effects`.
+Optional camera effects (defocus blur, gain/offset, Gaussian noise, quantisation
+to ``2**bits`` grey levels) are applied afterwards by :func:`apply_effects`;
+named cameras (today's sharp one, the paper's) are in :mod:`looming.synthetic.cameras`.
 """
 
 from __future__ import annotations
@@ -44,6 +45,10 @@ class CameraEffects:
         (8 grey levels of 255 is ``8/255``).
     clip : bool
         Clip to 0..1 afterwards.
+    quantization_bits : int or None
+        Round to ``2**bits`` evenly spaced grey levels on 0..1 after clipping
+        (8: a frame grabber's 256 levels, ``k / 255``); None keeps the float image.
+        Quantisation needs ``clip``.
     """
 
     blur_sigma_px: float = 0.0
@@ -51,6 +56,22 @@ class CameraEffects:
     offset: float = 0.0
     noise_sigma: float = 0.0
     clip: bool = True
+    quantization_bits: int | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("blur_sigma_px", "noise_sigma"):
+            v = getattr(self, name)
+            if not np.isfinite(v) or v < 0:
+                raise LoomingError(f"camera effects: {name} must be finite and >= 0, got {v!r}")
+        for name in ("gain", "offset"):
+            if not np.isfinite(getattr(self, name)):
+                raise LoomingError(f"camera effects: {name} must be finite, got {getattr(self, name)!r}")
+        b = self.quantization_bits
+        if b is not None:
+            if isinstance(b, bool) or not isinstance(b, (int, np.integer)) or not 1 <= b <= 16:
+                raise LoomingError(f"camera effects: quantization_bits must be an integer in 1..16 or None, got {b!r}")
+            if not self.clip:
+                raise LoomingError("camera effects: quantization_bits needs clip=True (levels cover 0..1)")
 
 
 def _pyramid(texture: Texture) -> list[np.ndarray]:
@@ -200,7 +221,8 @@ def _rays_hit_plane(camera: Camera, plane: Plane, pose: CameraPose | None, X: np
 
 
 def apply_effects(img: np.ndarray, effects: CameraEffects, rng: np.random.Generator | int | None = None) -> np.ndarray:
-    """Defocus blur, then gain and offset, then Gaussian noise; clipped to 0..1."""
+    """Defocus blur, then gain and offset, then Gaussian noise; clipped to 0..1; then
+    rounded to ``2**quantization_bits`` levels when set (float32 values ``k / (2**bits - 1)``)."""
     out = np.asarray(img, dtype=np.float32)
     if effects.blur_sigma_px > 0:
         out = cv2.GaussianBlur(out, (0, 0), sigmaX=float(effects.blur_sigma_px), borderType=cv2.BORDER_REFLECT)
@@ -210,6 +232,9 @@ def apply_effects(img: np.ndarray, effects: CameraEffects, rng: np.random.Genera
         out = out + gen.normal(0.0, effects.noise_sigma, out.shape).astype(np.float32)
     if effects.clip:
         out = np.clip(out, 0.0, 1.0)
+    if effects.quantization_bits is not None:
+        top = np.float32(2**int(effects.quantization_bits) - 1)
+        out = np.rint(out * top) / top
     return out.astype(np.float32)
 
 
