@@ -14,6 +14,11 @@ and the machine's load), then prints a markdown summary.  The sections:
     density ratio against 1/cos(slant); the protocol of
     ``tests/test_paper_method.py``), the exponent on ``gravel`` and ``D66`` at
     several thresholds, and the figures of the paper's experiments (figs. 7-14).
+``paper_fair``
+    the paper's method under the conditions its authors had (issue 14;
+    ``benchmarks/paper_fair.py``): both cameras, every variant and the
+    hindsight bounds on the paper's textures, the target per rule, and the
+    figures ``paper_fair_*.png`` (figs. 7-14 with the paper's camera).
 ``robust``
     the full suite, both methods, every texture (as
     ``benchmarks/robust_suite.py``), its targets, ``relative_scale``, and the
@@ -47,7 +52,16 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 IMG = ROOT / "docs" / "img"
-SECTIONS = ("paper", "robust", "bench", "video", "sim")
+SECTIONS = ("paper", "paper_fair", "robust", "bench", "video", "sim")
+
+#: The figures of the paper_fair section that the docs show (from benchmarks/paper_fair.py --figures).
+PAPER_FAIR_FIGURES = (
+    "looming_paper_D101_slant0", "looming_paper_D101_slant30", "looming_paper_D101_slant45",
+    "looming_paper_D66_slant0", "looming_paper_D66_slant30", "looming_paper_D66_slant45",
+    "looming_paper_D66_slant30_rot-1", "looming_paper_D34_slant0", "looming_sharp_D101_slant0",
+    "density_paper_D101_transitions", "density_paper_D66_transitions", "density_paper_D34_transitions",
+    "density_paper_D101_components", "density_paper_D34_components",
+)
 
 
 def _machine() -> dict:
@@ -104,6 +118,24 @@ def paper_section() -> dict:
     for tex in ("blobs", "gravel"):
         plot_density(run_approach(ApproachScene(tex), "paper"), IMG / f"paper_density_{tex}.png")
     return out
+
+
+def paper_fair_section() -> dict:
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import paper_fair as pf
+
+    from looming.evaluation.paper_fair import fair_textures
+
+    if not fair_textures():
+        return {"skipped": "the Brodatz plates are absent"}
+    with tempfile.TemporaryDirectory() as tmp:
+        pf.main(["--out", tmp, "--figures"])
+        doc = json.loads((Path(tmp) / "fair.json").read_text())
+        for name in PAPER_FAIR_FIGURES:
+            src = Path(tmp) / "figures" / f"{name}.png"
+            if src.exists():
+                (IMG / f"paper_fair_{name}.png").write_bytes(src.read_bytes())
+    return doc
 
 
 def robust_section() -> dict:
@@ -211,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
     for sec in only:
         t0 = time.time()
         print(f"== {sec}", file=sys.stderr, flush=True)
-        fn = {"paper": paper_section, "robust": robust_section, "bench": bench_section, "video": video_section,
+        fn = {"paper": paper_section, "paper_fair": paper_fair_section, "robust": robust_section, "bench": bench_section, "video": video_section,
               "sim": lambda: sim_section(args.sim_episodes)}[sec]
         doc[sec] = {**fn(), "made_by": f"benchmarks/docs_figures.py --only {sec}" + (f" --sim-episodes {args.sim_episodes}" if sec == "sim" else ""),
                     "seconds": round(time.time() - t0, 1), "machine": _machine(), "date": time.strftime("%Y-%m-%d")}

@@ -43,8 +43,14 @@ def _title(res: ApproachResult) -> str:
     return f"{res.texture}: slant {res.slant_deg:g} deg{rot} ({res.method})"
 
 
-def plot_looming(results: ApproachResult | Sequence[ApproachResult], path: str | Path) -> Path:
-    """Calculated against actual looming along the approach (as the paper's figs. 9-14)."""
+def plot_looming(
+    results: ApproachResult | Sequence[ApproachResult], path: str | Path,
+    labels: Sequence[str] | None = None, title: str | None = None,
+) -> Path:
+    """Calculated against actual looming along the approach (as the paper's figs. 9-14).
+
+    ``labels`` name the results in the legend (default: their method specs); ``title`` replaces the default title.
+    """
     plt = _plt()
     results = [results] if isinstance(results, ApproachResult) else list(results)
     fig, ax = plt.subplots(figsize=(6.0, 4.0))
@@ -57,18 +63,19 @@ def plot_looming(results: ApproachResult | Sequence[ApproachResult], path: str |
         if pts:
             x, y = zip(*pts)
             med = res.summary.get("median_rel_err")
-            lab = f"calculated, {res.method}" + (f" (median err {format_percent(med, 1, unit='%')})" if med is not None else "")
+            name = labels[i] if labels is not None else res.method
+            lab = f"calculated, {name}" + (f" (median err {format_percent(med, 1, unit='%')})" if med is not None else "")
             ax.plot(x, y, markers[i % len(markers)] + "--", ms=4, lw=0.8, label=lab)
     ax.set_xlabel("range R (mm)")
     ax.set_ylabel("looming L (1/step)")
     ax.invert_xaxis()
-    ax.set_title(_title(r0) if len(results) == 1 else _title(r0).rsplit(" (", 1)[0], fontsize=10)
+    ax.set_title(title or (_title(r0) if len(results) == 1 else _title(r0).rsplit(" (", 1)[0]), fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, path)
 
 
-def plot_density(result: ApproachResult, path: str | Path) -> Path:
+def plot_density(result: ApproachResult, path: str | Path, title: str | None = None) -> Path:
     """Texture density against range, log-log, with its law through the first frame (figs. 7-8):
     ``R^2`` for a count of primitives, ``R`` for transitions per unit length (``result.density_power``)."""
     plt = _plt()
@@ -82,7 +89,7 @@ def plot_density(result: ApproachResult, path: str | Path) -> Path:
         pw = result.density_power
         ref = dens[ok][0] * (rng[ok] / rng[ok][0]) ** pw
         ax.loglog(rng[ok], ref, "k--", lw=1, label="R law" if pw == 1 else f"R^{pw:g} law")
-        ax.set_title(f"{result.texture}: density vs range (fitted exponent {slope:.2f}, law {pw:g})", fontsize=10)
+        ax.set_title(title or f"{result.texture}: density vs range (fitted exponent {slope:.2f}, law {pw:g})", fontsize=10)
     ax.set_xlabel("range R (mm)")
     if result.method == "paper":
         ax.set_ylabel("texture density (primitives / px)")

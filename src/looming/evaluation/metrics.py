@@ -4,7 +4,9 @@
 * the motion-in-depth error of the TSTTC benchmark, ``|ln m_est - ln m_true|``
   (x 1e4), ``m`` the per-frame linear magnification: independent of how a
   method turns scale into looming;
-* medians and percentiles over the valid frames, and the valid fraction.
+* medians and percentiles over the valid frames, and the valid fraction;
+* the paper's presentation, "every three data points have been averaged into
+  one" (section 4): :func:`block_average_frames`.
 """
 
 from __future__ import annotations
@@ -16,7 +18,15 @@ import numpy as np
 
 from ..core.results import finite_or_none
 
-__all__ = ["relative_error", "mid_error_1e4", "median_or_none", "percentile_or_none", "summarize_approach_frames", "summarize_bench_records"]
+__all__ = [
+    "relative_error",
+    "mid_error_1e4",
+    "median_or_none",
+    "percentile_or_none",
+    "summarize_approach_frames",
+    "block_average_frames",
+    "summarize_bench_records",
+]
 
 
 def relative_error(estimate: float, truth: float) -> float:
@@ -61,6 +71,40 @@ def summarize_approach_frames(frames: Sequence[dict[str, Any]]) -> dict[str, flo
         "slant_mae_deg": finite_or_none(np.mean(a)) if a.size else None,
         "valid_fraction": float(len(valid) / len(frames)) if frames else 0.0,
     }
+
+
+def block_average_frames(frames: Sequence[dict[str, Any]], n: int = 3) -> list[dict[str, Any]]:
+    """Every ``n`` consecutive valid frames averaged into one, as the paper presents its results.
+
+    ``frames`` are scored approach frames (``range_mm``, ``looming_true``,
+    ``looming_est``, ``valid``; :func:`looming.evaluation.run_approach`).  Runs
+    of valid frames are cut into blocks of ``n`` in frame order (an invalid frame
+    ends a block; a short last block is dropped); each block becomes one valid
+    frame whose range, true and estimated looming are the block's means (the
+    estimate is compared with the truth over the same frames, so averaging adds
+    no lag).  Feed the method's raw estimates (``average=1``).
+    """
+    if not isinstance(n, int) or n < 1:
+        raise ValueError(f"n must be an integer >= 1, got {n!r}")
+    out: list[dict[str, Any]] = []
+    block: list[dict[str, Any]] = []
+    for f in list(frames) + [{"valid": False}]:
+        if f["valid"] and f["looming_est"] is not None:
+            block.append(f)
+            if len(block) < n:
+                continue
+        if len(block) == n:
+            out.append({
+                "range_mm": float(np.mean([b["range_mm"] for b in block])),
+                "looming_true": float(np.mean([b["looming_true"] for b in block])),
+                "looming_est": float(np.mean([b["looming_est"] for b in block])),
+                "slant_true_deg": float(np.mean([b["slant_true_deg"] for b in block])),
+                "slant_est_deg": None if any(b["slant_est_deg"] is None for b in block) else float(np.mean([b["slant_est_deg"] for b in block])),
+                "valid": True,
+                "reason": "",
+            })
+        block = []
+    return out
 
 
 def summarize_bench_records(recs: list[dict[str, Any]]) -> dict[str, Any]:

@@ -44,16 +44,18 @@ def run_suite(
     window_px: int = 200,
     progress: Any = None,
     keep_results: bool = False,
-    hindsight: bool = False,
+    hindsight: bool | Sequence[str] = False,
     **scene_kw: Any,
 ) -> tuple[list[SuiteRow], list[ApproachResult]]:
     """Run the matrix textures x cases x methods; each sequence is rendered once per case
     and fed to every method.  Returns the rows (and the full results when ``keep_results``).
 
-    With ``hindsight``, every variant of the paper's method is followed by a row
-    with the best fixed threshold in hindsight for that approach
+    With ``hindsight=True``, every variant of the paper's method is followed by
+    a row with the best fixed threshold in hindsight for that approach
     (:func:`looming.evaluation.hindsight.best_fixed_threshold`: it reads the
-    truth, an upper bound), labelled ``<spec with threshold=t> (hindsight)``.
+    truth, an upper bound), labelled ``<spec with threshold=t> (hindsight)``;
+    a sequence of paper specs gives those specs' hindsight rows only, after
+    the methods' rows.
     ``scene_kw`` go to :class:`ApproachScene` (``effects=`` for a camera, ...).
     """
     from ..core.methods import parse_method_spec
@@ -77,8 +79,10 @@ def run_suite(
             rendered = scene.rendered()  # render once, feed every method
             for m in methods:
                 add(run_approach(rendered, m), slant, rot)  # type: ignore[arg-type]
-                if hindsight and parse_method_spec(m)[0] == "paper":
+                if hindsight is True and parse_method_spec(m)[0] == "paper":
                     add(best_fixed_threshold(rendered, m).result, slant, rot)
+            for m in hindsight if not isinstance(hindsight, bool) else ():
+                add(best_fixed_threshold(rendered, m).result, slant, rot)
     return rows, results
 
 

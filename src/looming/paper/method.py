@@ -76,7 +76,7 @@ def transition_slant_gain(slant_rad: float, tilt_rad: float) -> float:
     the rows (``phi = 0``) and columns (``phi = pi/2``) together give
     ``h = (g(-tau) + g(pi/2 - tau)) / 2``, and
 
-    .. math:: \frac{\partial \ln h}{\partial \theta} = \frac{\sum_i \cos^2\psi_i \sin\theta / (\cos^3\theta \, g_i)}{\sum_i g_i}
+    .. math:: \\frac{\\partial \\ln h}{\\partial \\theta} = \\frac{\\sum_i \\cos^2\\psi_i \\sin\\theta / (\\cos^3\\theta \\, g_i)}{\\sum_i g_i}
 
     With the tilt along the columns (``tau = pi/2``) this is ``tan(theta) / (1 + cos(theta))``,
     close to eq. (13)'s ``tan(theta) / 2`` at small slants.  0 when the slant is 0 or not finite.
@@ -104,7 +104,7 @@ def looming_transitions(
     the factor 1/2 of eq. (13) becomes 1 and the slant term follows from ``h``
     (:func:`transition_slant_gain`):
 
-    .. math:: L = -\frac{d\rho/dt}{\rho} + \frac{\partial \ln h}{\partial \theta} \frac{d\theta}{dt}
+    .. math:: L = -\\frac{d\\rho/dt}{\\rho} + \\frac{\\partial \\ln h}{\\partial \\theta} \\frac{d\\theta}{dt}
 
     Parameters as :func:`looming_eq13`, with ``dln_rho = ln(rho_k) - ln(rho_{k-1})``
     and the tilt ``tilt_rad`` (rad, image direction in which the surface recedes).
