@@ -145,6 +145,14 @@ def account_runs(end_mm: float, seeds: list[int]) -> dict:
         rows, _ = run_fair(texs, ["paper"], variants=keep, hindsight={}, cases=trans, end_mm=end_mm, seed=seed)
         seed_rows += [{**r.to_dict(), "seed": seed} for r in rows]
     out = {"seeds": seed_rows}
+    # the preset's blur is an assumption: half again and two thirds of it
+    from dataclasses import replace
+
+    from looming.synthetic.cameras import PAPER_CAMERA
+
+    blur = {f"paper, blur {b:g} px": replace(PAPER_CAMERA, blur_sigma_px=b) for b in (0.7, 1.5)}
+    rows, _ = run_fair(texs, blur, variants=keep, hindsight={}, cases=trans, end_mm=end_mm)
+    out["blur"] = [r.to_dict() for r in rows]
     if "D34" in fair_textures():
         d34 = load_texture("D34")
         small = Texture("D34@0.8mm", d34.image, 0.8, d34.border)
@@ -161,6 +169,12 @@ def account_lines(acc: dict) -> str:
     keys = list(dict.fromkeys((r["texture"], r["slant_deg"], r["variant"]) for r in acc["seeds"]))
     for tex, slant, lab in keys:
         vals = [format_percent(r["median_rel_err"], 0, "n/a", "%") for r in acc["seeds"] if (r["texture"], r["slant_deg"], r["variant"]) == (tex, slant, lab)]
+        out.append(f"| {tex} | {slant:g} | {lab} | " + " | ".join(vals) + " |")
+    out += ["", "### the paper's camera with another blur (median rel. err, 3-point moving average)\n",
+            "| texture | slant | variant | " + " | ".join(dict.fromkeys(r["camera"] for r in acc["blur"])) + " |",
+            "| --- | ---: | --- |" + " ---: |" * len(set(r["camera"] for r in acc["blur"]))]
+    for tex, slant, lab in dict.fromkeys((r["texture"], r["slant_deg"], r["variant"]) for r in acc["blur"]):
+        vals = [format_percent(r["median_rel_err"], 0, "n/a", "%") for r in acc["blur"] if (r["texture"], r["slant_deg"], r["variant"]) == (tex, slant, lab)]
         out.append(f"| {tex} | {slant:g} | {lab} | " + " | ".join(vals) + " |")
     if "steel_net_half_size" in acc:
         out += ["", "### the steel net (D34) printed at 0.8 mm per scan pixel instead of 1.6, paper's camera\n",

@@ -258,6 +258,22 @@ def test_transition_slant_gain_is_the_derivative_of_h():
     assert looming_transitions(dln, 1.0, th + dth / 2, tau, slant_rate_rad_s=dth) == pytest.approx(0.0, abs=2e-5)
 
 
+def test_block_average_frames_by_hand():
+    """Every three valid frames into one (the paper's presentation): means of range, truth and estimate;
+    an invalid frame ends a block, a short block is dropped."""
+    from looming.evaluation.metrics import block_average_frames
+
+    def fr(k, valid=True):
+        return {"range_mm": 1000.0 - 20 * k, "looming_true": 0.02 + 0.001 * k, "looming_est": 0.03 * k if valid else None,
+                "slant_true_deg": 0.0, "slant_est_deg": 1.0 * k, "valid": valid}
+
+    frames = [fr(0, False), fr(1), fr(2), fr(3), fr(4), fr(5, False), fr(6), fr(7), fr(8), fr(9)]
+    out = block_average_frames(frames, 3)
+    assert [b["range_mm"] for b in out] == [960.0, 860.0]
+    assert out[0]["looming_est"] == pytest.approx(0.06) and out[0]["looming_true"] == pytest.approx(0.022)
+    assert out[1]["slant_est_deg"] == pytest.approx(7.0) and all(b["valid"] for b in out)
+
+
 # --- the hindsight bound and the command line --------------------------------------------------------
 
 

@@ -26,6 +26,7 @@ import numpy as np
 from ..core.methods import parse_method_spec
 from ..core.results import json_safe
 from ..synthetic.cameras import camera_effects
+from ..synthetic.render import CameraEffects
 from ..synthetic.textures import brodatz_names
 from .approach import ApproachResult
 from .hindsight import HINDSIGHT_LABEL, fixed_threshold_spec
@@ -119,8 +120,8 @@ def density_exponent(result: ApproachResult) -> float | None:
 
 
 def run_fair(
-    textures: Sequence[str],
-    cameras: Sequence[str] = ("sharp", "paper"),
+    textures: Sequence[Any],
+    cameras: Sequence[str] | dict[str, CameraEffects | None] = ("sharp", "paper"),
     variants: dict[str, str] | None = None,
     hindsight: dict[str, str] | None = None,
     progress: Callable[[Any], None] | None = None,
@@ -130,6 +131,7 @@ def run_fair(
     """Run the matrix; returns the rows and ``(camera, variant label, result)`` of every approach.
 
     ``textures`` are names or :class:`looming.synthetic.textures.Texture` values;
+    ``cameras`` names of :mod:`looming.synthetic.cameras` or ``{name: effects}``;
     ``cases`` default to the suite's; ``scene_kw`` go to every
     :class:`looming.synthetic.scenes.ApproachScene` (``end_mm=`` for a short
     run, ``seed=`` for another noise draw, ...).
@@ -141,8 +143,8 @@ def run_fair(
     label_of = {spec: lab for lab, spec in variants.items()}
     rows: list[FairRow] = []
     kept: list[tuple[str, str, ApproachResult]] = []
-    for cam in cameras:
-        fx = camera_effects(cam)
+    cams = dict(cameras) if isinstance(cameras, dict) else {c: camera_effects(c) for c in cameras}
+    for cam, fx in cams.items():
         kw = {**scene_kw, **({"effects": fx} if fx is not None else {})}
         _, results = run_suite(textures, specs, cases=cases, hindsight=list(hindsight.values()), keep_results=True, progress=progress, **kw)
         by_key = {(r.texture, r.slant_deg, r.rotation_deg_per_step, r.method): r for r in results}
