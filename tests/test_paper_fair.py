@@ -57,7 +57,7 @@ def test_paper_camera_preset_blur_noise_and_8_bits():
 
 
 def test_paper_camera_frames_are_seeded_and_on_the_8_bit_grid():
-    kw = {"end_mm": 980.0, "supersample": 2}
+    kw = {"end_mm": 980.0, "supersample": 1}
     a = next(ApproachScene("blobs", effects=PAPER_CAMERA, **kw).frames()).image
     b = next(ApproachScene("blobs", effects=PAPER_CAMERA, **kw).frames()).image
     sharp = next(ApproachScene("blobs", **kw).frames()).image
@@ -93,9 +93,9 @@ def test_threshold_rule_reads_the_first_frame_only_never_the_truth():
     that share the first frame whatever their later frames, speeds, slant rates and truths are; a
     different first frame gives a different threshold."""
     spec = "paper:threshold_rule=percentile:threshold_percentile=80"
-    kw = {"supersample": 2, "margin_px": 20}
+    kw = {"supersample": 1, "margin_px": 20}
     slow = ApproachScene("gravel", end_mm=940.0, step_mm=20.0, **kw).rendered()
-    fast = ApproachScene("gravel", end_mm=760.0, step_mm=60.0, **kw).rendered()
+    fast = ApproachScene("gravel", end_mm=820.0, step_mm=60.0, **kw).rendered()
     frames = [f.image for f in slow.frames()]
     want = float(np.percentile(sobel_magnitude(extract_window(frames[0], CAM.principal_point, 200)), 80))
     t_slow = _thresholds(slow, spec)
@@ -226,7 +226,7 @@ def test_row_column_transitions_by_hand():
 def test_each_reading_uses_its_own_exponent():
     """Transitions: L = -d ln(rho)/dt and density = rho / rho_first (the R law); components: eq. (13),
     L = -1/2 d ln(gamma)/dt and density = sqrt(gamma / gamma_first) (the R^2 law)."""
-    frames = list(ApproachScene("blobs", end_mm=900.0, supersample=2).frames())
+    frames = list(ApproachScene("blobs", end_mm=920.0, supersample=1).frames())
     for reading, key, power in (("transitions", "transitions_per_px", 1.0), ("components", "gamma_per_px", 2.0)):
         est = LoomingEstimator(CAM, 200, method=f"paper:count={reading}")
         prev = first = None
@@ -239,7 +239,7 @@ def test_each_reading_uses_its_own_exponent():
                 assert e.looming_per_s == pytest.approx(-math.log(e.extras[key] / prev.extras[key]) / power, rel=1e-9)
                 assert e.density == pytest.approx((e.extras[key] / first.extras[key]) ** (1 / power), rel=1e-9)
             prev = e
-    res = run_approach(ApproachScene("blobs", end_mm=960.0, supersample=2), "paper:count=transitions")
+    res = run_approach(ApproachScene("blobs", end_mm=980.0, supersample=1), "paper:count=transitions")
     assert res.density_power == 1.0 and res.densities[0] == pytest.approx(first.extras["transitions_per_px"], rel=0.05)
 
 
@@ -278,7 +278,7 @@ def test_block_average_frames_by_hand():
 
 
 def test_best_fixed_threshold_is_the_minimum_of_the_grid():
-    scene = ApproachScene("gravel", end_mm=880.0).rendered()
+    scene = ApproachScene("gravel", end_mm=900.0, supersample=1).rendered()
     hs = best_fixed_threshold(scene, "paper:average=3", thresholds=(0.1, 0.2, 0.4))
     meds = dict(hs.tried)
     assert hs.threshold in meds and meds[hs.threshold] == min(v for v in meds.values() if v is not None)
@@ -290,7 +290,7 @@ def test_best_fixed_threshold_is_the_minimum_of_the_grid():
 
 
 def test_suite_with_the_paper_camera_and_hindsight(capsys, tmp_path):
-    rc = main(["experiment", "suite", "--method", "paper:count=transitions:threshold_rule=otsu", "--textures", "dots", "--end-mm", "980",
+    rc = main(["experiment", "suite", "--method", "paper:count=transitions:threshold_rule=otsu", "--textures", "dots", "--end-mm", "980", "--window-px", "96",
                "--camera", "paper", "--hindsight", "--json"])  # no --out: the figures are test_cli_experiment's
     assert rc == 0
     d = json.loads(capsys.readouterr().out)

@@ -86,7 +86,9 @@ class LoomingEstimate:
         with ``gamma`` the texture density per unit image area (eq. 6-11):
         ``R / R_first`` on a fronto-parallel surface, ``R / R_first *
         sqrt(cos(theta_first) / cos(theta))`` in general (eq. 11, corrected in
-        NOTES.md).  1 at the first frame of a run (a run starts at the first frame
+        NOTES.md); a method that counts a linear density directly reports its
+        ratio (the paper method's transitions reading: ``rho / rho_first``, also
+        ``R / R_first`` on a fronto-parallel surface).  1 at the first frame of a run (a run starts at the first frame
         and after every invalid one); NaN when invalid or when the method does not
         measure texture density (the correspondence baselines).
     log_scale_step : float
