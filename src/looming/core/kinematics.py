@@ -106,6 +106,7 @@ def fit_looming(
     outlier_sigma: float = 2.5,
     iterations: int = 4,
     noise_floor: float = 1e-4,
+    recency: float = 1.0,
 ) -> tuple[float, float, np.ndarray]:
     """Looming at ``t_now_s`` fitted to several measured log range ratios (the temporal model).
 
@@ -122,7 +123,9 @@ def fit_looming(
     Huber weights (residuals beyond ``outlier_sigma`` robust standard deviations,
     never below ``noise_floor``, count less), ``beta`` held to 0 for
     ``model="constant_speed"`` or fewer than three pairs, and kept small by a
-    weak prior when the pairs span too little time to tell it.
+    weak prior when the pairs span too little time to tell it.  ``recency`` < 1
+    weights each pair by ``recency ** k``, ``k`` its rank from the newest
+    (a shorter memory: the estimate follows a change of speed sooner).
 
     Returns
     -------
@@ -141,6 +144,8 @@ def fit_looming(
     beta = 0.0
     quad = model == "constant_acceleration" and P.shape[0] >= 3
     w = np.ones(P.shape[0])
+    rank = np.argsort(np.argsort(-P[:, 1], kind="stable"), kind="stable")
+    w_recent = recency ** rank if recency < 1.0 else np.ones(P.shape[0])
     span = float(max(-ta.min(), 1e-9))
     prior_w = noise_floor / (1.0 / span**2)  # beta ~ 1/span^2 moves ell by ~1: held unless the data say so
     for _ in range(max(1, iterations)):
@@ -151,7 +156,7 @@ def fit_looming(
         r = ell - pred
         J = np.stack([-ta / Da + tb / Db, ta**2 / Da - tb**2 / Db], axis=1)
         s = max(1.4826 * float(np.median(np.abs(r))), noise_floor)
-        w = 1.0 / np.maximum(1.0, np.abs(r) / (outlier_sigma * s))
+        w = w_recent / np.maximum(1.0, np.abs(r) / (outlier_sigma * s))
         sw = np.sqrt(w)
         if quad:
             A = np.vstack([J * sw[:, None], [0.0, prior_w]])

@@ -130,6 +130,8 @@ class RobustConfig:
         the fitted span: no lag when the vehicle brakes, a little more noise) or
         ``"constant_speed"`` (the closing speed is constant over the span).
         Either is exact at constant speed.
+    fusion_recency : float
+        Each older match counts this times less in the fit (1: all alike).
     fusion_outlier_sigma : float
         Matches whose residual in the fit exceeds this many robust standard
         deviations are down-weighted (Huber), so a blurred or shaken frame does
@@ -205,6 +207,7 @@ class RobustConfig:
     turning_axis_tolerance_rad: float = 0.35
     fusion_model: str = "constant_speed"
     fusion_outlier_sigma: float = 2.5
+    fusion_recency: float = 0.6
     min_window_scale: float = 0.6
     coarse_search_log_scale: float = 0.8
     max_scale_divergence: float = 1.2

@@ -337,7 +337,7 @@ class RobustMethod:
         self._pairs.append((key.t_s, t_s, rr.ell))
         L = L_pair
         if len(self._pairs) > 1:
-            L_fit, _, _ = fit_looming(list(self._pairs), t_s, cfg.fusion_model, cfg.fusion_outlier_sigma)
+            L_fit, _, _ = fit_looming(list(self._pairs), t_s, cfg.fusion_model, cfg.fusion_outlier_sigma, recency=cfg.fusion_recency)
             if math.isfinite(L_fit):
                 L = L_fit
         self._looming = L

@@ -1,0 +1,190 @@
+"""Looming on real footage (`looming evaluate` on the KITTI lead car) and the rendered conditions that
+look like it (hand-held camera, a small target in front of a background): the parts of the robust
+method that make it hold there, each against a known answer."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from looming import Camera, LoomingEstimator
+from looming.cli import main
+from looming.core.kinematics import fit_looming
+from looming.evaluation import bench as b
+from looming.evaluation.real import evaluate, frame_scores, load_sequence, run_point, score_series
+from looming.synthetic.conditions import bench_sequences
+from looming.synthetic.scenes import ApproachScene
+
+KITTI = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "kitti_leadcar"
+
+
+def kitti_or_skip() -> Path:
+    if not (KITTI / "truth.json").is_file():
+        pytest.skip(f"real footage not found: {KITTI} is absent (../shared/data/real/kitti_leadcar)")
+    return KITTI
+
+
+# --- the temporal model -----------------------------------------------------------------
+
+
+def test_fit_looming_is_exact_at_constant_speed_and_constant_acceleration():
+    R = lambda t: 1000.0 - 20.0 * t  # noqa: E731
+    pairs = [(k - 4.0, float(k), math.log(R(k - 4) / R(k))) for k in range(4, 10)]
+    for model in ("constant_speed", "constant_acceleration"):
+        assert fit_looming(pairs, 9.0, model)[0] == pytest.approx(20.0 / R(9.0), rel=1e-9)
+    # braking: R = 8 - 0.7 t + 0.2 t^2 (m), 10 Hz, one keyframe and pairs of growing baseline
+    R2 = lambda t: 8.0 - 0.7 * t + 0.2 * t * t  # noqa: E731
+    L2 = -(-0.7 + 0.4 * 1.0) / R2(1.0)
+    pairs = [(0.5, 0.5 + 0.1 * j, math.log(R2(0.5) / R2(0.5 + 0.1 * j))) for j in range(1, 6)]
+    assert fit_looming(pairs, 1.0, "constant_acceleration")[0] == pytest.approx(L2, rel=1e-6)
+    assert abs(fit_looming(pairs, 1.0, "constant_speed")[0] / L2 - 1) > 0.1  # the constant-speed model lags
+
+
+def test_fit_looming_rejects_an_outlier():
+    R = lambda t: 1000.0 - 20.0 * t  # noqa: E731
+    pairs = [(k - 2.0, float(k), math.log(R(k - 2) / R(k))) for k in range(2, 10)]
+    pairs[4] = (pairs[4][0], pairs[4][1], pairs[4][2] + 0.05)  # one blurred frame's match
+    L, _, w = fit_looming(pairs, 9.0, "constant_speed")
+    assert L == pytest.approx(20.0 / R(9.0), rel=2e-3)
+    assert w[4] < 0.2 and np.all(np.delete(w, 4) > 0.9)
+
+
+# --- the image's slant rate only on evidence of turning -------------------------------------
+
+
+def _run(scene, method="robust", rate=None, **opts):
+    est = LoomingEstimator(scene.camera, scene.window_px, method=method, **opts)
+    out = []
+    for f in scene.frames():
+        e = est.update(f.image, f.t_s, slant_rate_rad_s=f.slant_rate_rad_s if rate == "encoder" else None)
+        out.append((f, e))
+    return out
+
+
+def _median_err(res):
+    return float(np.median([abs(e.looming_per_s - f.looming_true_per_s) / f.looming_true_per_s for f, e in res if e.valid]))
+
+
+def test_a_turning_surface_is_seen_turning_without_an_encoder():
+    """Tilted 30 deg and turning 1 deg per step (fig. 14) with no encoder: the strain says it turns, so
+    eq. (13)'s slant term comes from the image; dropping it (use_image_slant_rate=False) costs accuracy."""
+    scene = ApproachScene("blobs", slant_deg=30.0, rotation_deg_per_step=-1.0, end_mm=700.0, supersample=2).rendered()
+    with_rate = _median_err(_run(scene))
+    without = _median_err(_run(scene, use_image_slant_rate=False))
+    assert with_rate < 0.04
+    assert with_rate < 0.7 * without
+
+
+def test_a_still_surface_is_not_seen_turning():
+    """A translating slanted plane: the image's strain is noise, the slant term stays out, and the
+    estimate is the one with the term switched off."""
+    scene = ApproachScene("gravel", slant_deg=30.0, end_mm=800.0, supersample=2).rendered()
+    a = _run(scene)
+    b_ = _run(scene, use_image_slant_rate=False)
+    assert [e.looming_per_s for _, e in a] == [e.looming_per_s for _, e in b_]
+
+
+# --- the rendered conditions that look like real footage --------------------------------------
+
+
+@pytest.fixture(scope="module")
+def real_like_sequences():
+    cfg = b.BenchConfig(conditions=("handheld", "small_target"), textures=("gravel",), slants_deg=(0.0,), end_mm=860.0, supersample=2)
+    return {s.condition: s for s in bench_sequences(cfg)}, cfg
+
+
+def test_handheld_and_small_target_carry_exact_ground_truth(real_like_sequences):
+    seqs, cfg = real_like_sequences
+    hh, st = seqs["handheld"], seqs["small_target"]
+    scene = ApproachScene("gravel", end_mm=860.0)
+    # the camera only turns about its centre: the range to the fixated point is the scene's
+    assert np.allclose(hh.range_mm, [scene.range_at(t) for t in hh.t_s])
+    assert np.allclose(hh.looming_true_per_s, 20.0 / hh.range_mm, rtol=1e-6)
+    # the fixated point jumps: a 0.5-2 deg turn moves it 7-28 px, never more than twice that from the centre
+    d = np.hypot(*(hh.fixation_xy - np.array(cfg.camera.principal_point)).T)
+    jumps = np.hypot(*np.diff(hh.fixation_xy, axis=0).T)
+    assert d.max() < 2 * 800 * math.tan(math.radians(2.0)) + 1 and jumps.max() > 5.0
+    assert all(f.dtype == np.uint8 for f in hh.frames)
+    # the small target: a disc covering 20 % of the window at the first frame, over a background
+    f0 = st.frames[0].astype(float)
+    c = cfg.camera.principal_point
+    w = cfg.window_px
+    win = f0[int(c[1] - w / 2): int(c[1] + w / 2), int(c[0] - w / 2): int(c[0] + w / 2)]
+    assert win.std() > 10  # textured everywhere: target and background
+    assert len(st.frames) < len(hh.frames) + 1 and np.allclose(st.looming_true_per_s, 20.0 / st.range_mm, rtol=1e-6)
+
+
+def test_robust_holds_on_the_hand_held_and_small_target_conditions(real_like_sequences):
+    """Targets (bench, full size): the default method the best or within 1.2x of it; here, on a short
+    run, within 5 % median on both (seen: about 1-2 %)."""
+    seqs, cfg = real_like_sequences
+    for cond, seq in seqs.items():
+        recs = b.run_sequence(seq, "robust", cfg)
+        err = [r["rel_err"] for r in recs if r["scored"] and r["valid"]]
+        assert np.median(err) < 0.05, cond
+
+
+# --- real footage ---------------------------------------------------------------------------
+
+
+def test_scores_by_hand():
+    t = np.arange(6) * 0.1
+    true = np.array([0.1, 0.1, 0.1, 0.005, 0.0, 0.0])
+    est = np.array([np.nan, 0.11, 0.09, 0.06, 0.01, np.nan])
+    s = score_series(est, true, t)
+    assert s["median_rel_err"] == pytest.approx(0.1)  # the two frames with |true| >= 0.02
+    assert s["valid_fraction"] == pytest.approx(4 / 5)  # from the second frame on
+    assert s["false_alarms"] == 1 and s["still_frames"] == 3 and s["false_alarm_rate"] == pytest.approx(1 / 3)
+    parts = frame_scores(est, true, t)
+    assert parts["mid"][0] == pytest.approx(abs(math.log1p(0.011) - math.log1p(0.01)) * 1e4)
+
+
+def test_bad_sequence_folders_are_one_line_errors(tmp_path, capsys):
+    assert main(["evaluate", str(tmp_path / "nope")]) == 2
+    (tmp_path / "empty").mkdir()
+    assert main(["evaluate", str(tmp_path / "empty")]) == 2
+    (tmp_path / "bad").mkdir()
+    (tmp_path / "bad" / "truth.json").write_text("{not json")
+    assert main(["evaluate", str(tmp_path / "bad")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 3 and all(line.startswith("error: ") for line in err)
+
+
+def test_robust_on_the_kitti_lead_car():
+    """The default method, the true track of two points, 64 px window, frames 0-59: measured 12.7 %
+    and 12.8 % median relative error (the issue's target, 6 %, is not met: docs/robust.md); held
+    here at 16 %, and better than what it read before this work (27 % with the image's slant rate)."""
+    seq = load_sequence(kitti_or_skip(), max_frames=60)
+    for p in seq.points[:2]:
+        r = run_point(seq, p, "robust", 64, "given")
+        s = score_series(r["looming_per_s"], p.looming_per_s, seq.t_s)
+        assert s["median_rel_err"] < 0.16, p.id
+        assert s["valid_fraction"] > 0.95
+
+
+def test_evaluate_command_on_kitti_writes_table_json_and_plots(tmp_path, capsys):
+    src = kitti_or_skip()
+    out = tmp_path / "ev"
+    rc = main(["evaluate", str(src), "--methods", "robust,paper", "--max-frames", "6", "--mode", "both", "--json", "--out", str(out)])
+    assert rc == 0
+    d = json.loads(capsys.readouterr().out)
+    assert {(r["method"], r["mode"]) for r in d["rows"]} == {(m, md) for m in ("robust", "paper") for md in ("given", "tracked")}
+    assert set(d["rows"][0]) >= {"sequence", "method", "point", "mode", "median_rel_err", "mid_1e4", "valid_fraction", "false_alarm_rate"}
+    assert set(d["summary"]) == {"robust/given", "paper/given", "robust/tracked", "paper/tracked"}
+    assert set(d["summary"]["robust/given"]) == {"median_rel_err", "mid_1e4", "valid_fraction", "false_alarm_rate"}
+    names = sorted(p.name for p in out.iterdir())
+    assert "evaluate.json" in names and "evaluate.md" in names and "summary.png" in names
+    assert sum(n.endswith("_given.png") for n in names) == 4 and sum(n.endswith("_tracked.png") for n in names) == 4
+    assert json.loads((out / "evaluate.json").read_text()) == d
+
+
+def test_evaluate_in_python_matches_the_cli_rows():
+    seq = load_sequence(kitti_or_skip(), max_frames=8)
+    res = evaluate([seq], ["robust"], 64, ["given"])
+    assert len(res["rows"]) == len(seq.points) and res["summary"]["robust"]["valid_fraction"] > 0
+    json.dumps(res, allow_nan=False)  # JSON as it stands
+    assert Camera(seq.camera.width, seq.camera.height, seq.camera.focal_px) is not None
