@@ -202,7 +202,7 @@ class RobustConfig:
     renew_log_scale: float = 10.0
     blurred_min_wavelength_frac: float = 0.03
     consensus_offset: float = 0.2
-    consensus_below_px: int = 128
+    consensus_below_px: int = 80
     min_turning_slant_rad: float = 0.26
     turning_axis_tolerance_rad: float = 0.35
     fusion_model: str = "constant_speed"

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -93,6 +94,25 @@ def sample_spectrum(spec: LogPolarSpectrum, uu: np.ndarray, pp: np.ndarray) -> t
     )
 
 
+def _band_coordinates(g: Any, start: int, stop: int) -> tuple[np.ndarray, ...]:
+    """``u``, ``phi``, ``cos 2phi``, ``sin 2phi`` and ``nu^2`` (relative to the band's finest) of
+    every sample of the band ``start:stop`` of grid ``g``, flattened (cached on the grid)."""
+    cache = g.__dict__.setdefault("_band_coords", {})
+    key = (start, stop)
+    if key not in cache:
+        shape = (g.phi.size, stop - start)
+        u = g.u[start:stop]
+        ub = np.broadcast_to(u[None, :], shape).ravel().copy()
+        ph = np.broadcast_to(g.phi[:, None], shape).ravel().copy()
+        c2 = np.broadcast_to(g.cos2, shape).ravel().copy()
+        s2 = np.broadcast_to(g.sin2, shape).ravel().copy()
+        nu2 = np.exp(2.0 * (ub - float(u[-1])))
+        for a in (ub, ph, c2, s2, nu2):
+            a.flags.writeable = False
+        cache[key] = (ub, ph, c2, s2, nu2)
+    return cache[key]
+
+
 def match_spectra(
     spec_a: LogPolarSpectrum,
     spec_b: LogPolarSpectrum,
@@ -144,17 +164,13 @@ def match_spectra(
         if stop - band.start < 4:
             return SpectralMatch(nan, nan, nan, nan, nan, nan, False, "the band left without its finest part is too narrow")
         band = slice(band.start, stop)
-    qb2 = spec_b.q[:, band]
-    qb = qb2.ravel()
-    ub = np.broadcast_to(g.u[band][None, :], qb2.shape).ravel()
-    ph = np.broadcast_to(g.phi[:, None], qb2.shape).ravel()
-    c2, s2 = np.broadcast_to(g.cos2, qb2.shape).ravel(), np.broadcast_to(g.sin2, qb2.shape).ravel()
+    qb = spec_b.q[:, band].ravel()
+    ub, ph, c2, s2, nu2 = _band_coordinates(g, band.start, band.stop)
     s0, p, q_, rho, c = float(init_log_scale), 0.0, 0.0, float(init_rotation_rad), 0.0
     fit_blur = cfg.fit_blur if blur is None else bool(blur)
     n_par = (5 if anisotropic else 3) + (3 if fit_blur else 0)
     J = np.empty((qb.size, n_par))
     if fit_blur:  # nu^2 relative to its largest value in the band, for conditioning
-        nu2 = np.exp(2.0 * (ub - float(g.u[band][-1])))
         blur_cols = (nu2, nu2 * c2, nu2 * s2)
     bpar = np.zeros(3)
     eye = np.eye(n_par)
@@ -187,7 +203,7 @@ def match_spectra(
         if cfg.spectral_outlier_sigma > 0 and it > 0:
             # Huber weights: samples that the model cannot explain (zeros of a motion blur's
             # MTF, a reflection's spectral peak) count less
-            scale = 1.4826 * float(np.median(np.abs(rm))) + 1e-9
+            scale = 1.2533 * float(np.abs(rm).mean()) + 1e-9  # the mean absolute residual, as a Gaussian's sigma
             sw = np.sqrt(1.0 / np.maximum(1.0, np.abs(rm) / (cfg.spectral_outlier_sigma * scale)))
             Jm, rm = Jm * sw[:, None], rm * sw
         H = Jm.T @ Jm

@@ -208,7 +208,8 @@ class RobustMethod:
         for ref, sp in zip(self._key.specs[1:], specs[1:]):
             if ref is None or sp is None:
                 continue
-            mc = match_spectra(ref, sp, m.log_scale, m.rotation_rad, cfg.iterations, config=cfg, max_u=max_u)
+            # the neighbours give only their log scale: one warm-started step, no strain or blur terms
+            mc = match_spectra(ref, sp, m.log_scale, m.rotation_rad, 2, anisotropic=False, config=cfg, blur=False, max_u=max_u)
             if mc.valid and mc.corr >= cfg.min_match_corr:
                 scales.append(mc.log_scale)
         if len(scales) < 3:
