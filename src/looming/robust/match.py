@@ -203,7 +203,7 @@ def match_spectra(
         if cfg.spectral_outlier_sigma > 0 and it > 0:
             # Huber weights: samples that the model cannot explain (zeros of a motion blur's
             # MTF, a reflection's spectral peak) count less
-            scale = 1.2533 * float(np.abs(rm).mean()) + 1e-9  # the mean absolute residual, as a Gaussian's sigma
+            scale = 1.4826 * float(np.median(np.abs(rm))) + 1e-9
             sw = np.sqrt(1.0 / np.maximum(1.0, np.abs(rm) / (cfg.spectral_outlier_sigma * scale)))
             Jm, rm = Jm * sw[:, None], rm * sw
         H = Jm.T @ Jm
