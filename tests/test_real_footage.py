@@ -188,3 +188,15 @@ def test_evaluate_in_python_matches_the_cli_rows():
     assert len(res["rows"]) == len(seq.points) and res["summary"]["robust"]["valid_fraction"] > 0
     json.dumps(res, allow_nan=False)  # JSON as it stands
     assert Camera(seq.camera.width, seq.camera.height, seq.camera.focal_px) is not None
+
+
+def test_bench_runs_real_sequences_beside_the_rendered_conditions(capsys):
+    src = kitti_or_skip()
+    rc = main(["bench", "--json", "--quiet", "--methods", "paper", "--conditions", "standard", "--textures", "blobs", "--slants", "0",
+               "--end-mm", "960", "--real", str(src)])
+    assert rc == 0
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert [(r["method"], r["condition"]) for r in rows] == [("paper", "standard"), ("paper", "real:kitti_leadcar")]
+    real = rows[1]
+    assert real["n_frames"] == 77 * 4 and real["false_alarm_rate"] is not None and real["ms_per_frame"] > 0
+    assert main(["bench", "--methods", "paper", "--real", "/no/such/folder"]) == 2

@@ -24,6 +24,8 @@ def bench(
     slants: Optional[str] = typer.Option(None, "--slants", help="Comma-separated slants in degrees (default 0,30,45)."),
     end_mm: Optional[float] = typer.Option(None, "--end-mm", help="Nearest range of the approach in mm (default 400)."),
     redraw_fraction: Optional[float] = typer.Option(None, "--redraw-fraction", help="Share of the discs redrawn every frame in dynamic_texture (default 0.3)."),
+    real: Optional[list[Path]] = typer.Option(None, "--real", help="Labelled real sequence folders (frames + truth.json), comma-separated or the option repeated, run beside the rendered conditions (the true track, mode given)."),
+    real_window_px: int = typer.Option(64, "--real-window-px", help="Measuring window on the real sequences."),
     threads: int = typer.Option(1, "--threads", min=1, help="OpenCV threads while timing (default 1: per-frame cost on one core)."),
     no_plot: bool = typer.Option(False, "--no-plot", help="With --out, skip the PNG."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress lines on stderr."),
@@ -40,7 +42,13 @@ def bench(
     cfg = b.with_overrides(
         base, methods=_tuple(methods, "--methods"), conditions=_tuple(conditions, "--conditions"), textures=_tuple(textures, "--textures"),
         slants_deg=tuple(slant_list) if slant_list is not None else None, end_mm=end_mm, redraw_fraction=redraw_fraction,
+        real=tuple(q for p in real for q in split_list(str(p), "--real")) if real else None, real_window_px=real_window_px,
     )
+    if real:
+        from ..evaluation.real import load_sequence
+
+        for p in cfg.real:
+            load_sequence(p, max_frames=3)  # a bad folder fails now, before anything is rendered
     cfg.method_names()  # fail early on an unknown method
     import cv2
 

@@ -29,7 +29,7 @@ import os
 import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any, Callable, Sequence
 
 from ..core.estimator import LoomingEstimator
 from ..core.io import atomic_write_text, ensure_dir
@@ -74,9 +74,18 @@ class BenchConfig(ConditionParams):
         Method names, each optionally with options (``"horn:model=planar_roll"``,
         see :func:`looming.core.methods.parse_method_spec`); None: every name of
         :func:`looming.available_methods` with its defaults.
+    real : tuple of str
+        Folders of labelled real sequences (the format of
+        ``../shared/data/real/README.md``) run beside the rendered conditions:
+        one row ``real:<folder name>`` per method, every point with its true
+        track (:func:`looming.evaluation.real.evaluate`, mode ``given``).
+    real_window_px : int
+        The measuring window on the real sequences.
     """
 
     methods: tuple[str, ...] | None = None
+    real: tuple[str, ...] = ()
+    real_window_px: int = 64
 
     def method_names(self) -> list[str]:
         """The methods to run (all available ones when ``methods`` is None); a bad name
@@ -111,6 +120,7 @@ class BenchRow:
     valid_fraction: float
     ms_per_frame: float | None
     n_frames: int = 0
+    false_alarm_rate: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -181,18 +191,39 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
             seq_rows.append({"method": m, "condition": seq.condition, "texture": seq.texture, "slant_deg": seq.slant_deg, **summarize_bench_records(recs), "invalid_reasons": reasons[:3]})
         if progress is not None:
             progress(f"{seq.condition:16s} {seq.texture:14s} slant {seq.slant_deg:4.0f}: {len(seq.frames)} frames x {len(methods)} methods")
-    if not by_key:
+    real_rows = run_real(cfg, methods, progress)
+    if not by_key and not real_rows:
         raise LoomingError("nothing to run: every texture was skipped (" + "; ".join(skipped) + ")")
     rows = []
     for cond in cfg.conditions:
         for m in methods:
             if (m, cond) in by_key:
                 rows.append(BenchRow(method=m, condition=cond, **summarize_bench_records(by_key[(m, cond)])))
+    rows += real_rows
     # the timings are wall-clock on a shared machine: record how busy it was
     import cv2
 
     machine = {"cpu_count": os.cpu_count(), "cv2_threads": cv2.getNumThreads(), "loadavg_1min_start": load_start, "loadavg_1min_end": _loadavg()}
     return BenchResult(rows=rows, sequences=seq_rows, config=cfg.to_dict(), skipped=skipped, elapsed_s=time.perf_counter() - t_start, machine=machine)
+
+
+def run_real(cfg: BenchConfig, methods: Sequence[str], progress: Callable[[str], None] | None = None) -> list[BenchRow]:
+    """The rows of ``cfg.real``: per sequence and method, every point's frames pooled (mode ``given``)."""
+    from .real import evaluate, load_sequence
+
+    rows = []
+    for path in cfg.real:
+        seq = load_sequence(path)
+        for m in methods:
+            t0 = time.perf_counter()
+            s = evaluate([seq], [m], cfg.real_window_px, ["given"])["summary"][m]
+            ms = (time.perf_counter() - t0) * 1e3 / (seq.n_frames * len(seq.points))
+            rows.append(BenchRow(method=m, condition=f"real:{seq.name}", median_rel_err=s["median_rel_err"], mid_err_1e4=s["mid_1e4"],
+                                 valid_fraction=s["valid_fraction"], ms_per_frame=ms, n_frames=seq.n_frames * len(seq.points),
+                                 false_alarm_rate=s["false_alarm_rate"]))
+        if progress is not None:
+            progress(f"real:{seq.name:<20s} {len(seq.points)} points x {len(methods)} methods")
+    return rows
 
 
 def _loadavg() -> float | None:
