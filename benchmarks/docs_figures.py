@@ -32,6 +32,9 @@ and the machine's load), then prints a markdown summary.  The sections:
 ``sim``
     the closed-loop figures and the benchmark table
     (``benchmarks/sim_benchmark.py``; ``--sim-episodes`` per row).
+``real``
+    ``looming evaluate`` on ``../shared/data/real/kitti_leadcar`` (every method,
+    both modes, 64 px window), its summary figure and one point's plot.
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 IMG = ROOT / "docs" / "img"
-SECTIONS = ("paper", "paper_fair", "robust", "bench", "video", "sim")
+SECTIONS = ("paper", "paper_fair", "robust", "bench", "video", "sim", "real")
 
 #: The figures of the paper_fair section that the docs show (from benchmarks/paper_fair.py --figures).
 PAPER_FAIR_FIGURES = (
@@ -228,6 +231,24 @@ def sim_section(episodes: int) -> dict:
     return {"episodes_per_row": episodes, "rows": rows}
 
 
+def real_section() -> dict:
+    """``looming evaluate`` on the KITTI lead car, every method, both modes, 64 px (the issue's command)."""
+    from looming.evaluation.figures import plot_real_points, plot_real_summary
+    from looming.evaluation.real import evaluate, load_sequence
+
+    src = ROOT.parent / "shared" / "data" / "real" / "kitti_leadcar"
+    if not (src / "truth.json").is_file():
+        return {"skipped": f"{src} is absent"}
+    methods = ["robust", "ecc_affine", "flow_divergence", "horn", "keypoint_scale", "paper"]
+    res = evaluate([load_sequence(src)], methods, 64, ["given", "tracked"], keep_series=True)
+    series = {(r["sequence"], r["method"], r["point"], r["mode"]): r.pop("series") for r in res["rows"]}
+    with tempfile.TemporaryDirectory() as tmp:
+        for p in plot_real_points({k: v for k, v in series.items() if k[2] == 1 and k[3] == "given"}, tmp):
+            (IMG / "real_kitti_point1_given.png").write_bytes(Path(p).read_bytes())
+    plot_real_summary(res, IMG / "real_kitti_summary.png")
+    return {"command": "looming evaluate ../shared/data/real/kitti_leadcar --methods " + ",".join(methods) + " --mode both --window-px 64", **res}
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--only", default=",".join(SECTIONS), help=f"comma-separated subset of {','.join(SECTIONS)}")
@@ -244,7 +265,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.time()
         print(f"== {sec}", file=sys.stderr, flush=True)
         fn = {"paper": paper_section, "paper_fair": paper_fair_section, "robust": robust_section, "bench": bench_section, "video": video_section,
-              "sim": lambda: sim_section(args.sim_episodes)}[sec]
+              "sim": lambda: sim_section(args.sim_episodes), "real": real_section}[sec]
         doc[sec] = {**fn(), "made_by": f"benchmarks/docs_figures.py --only {sec}" + (f" --sim-episodes {args.sim_episodes}" if sec == "sim" else ""),
                     "seconds": round(time.time() - t0, 1), "machine": _machine(), "date": time.strftime("%Y-%m-%d")}
         from looming.core.io import atomic_write_json

@@ -261,9 +261,13 @@ def plot_real_points(series: dict, out: str | Path) -> list[Path]:
             est = np.array([np.nan if v is None else v for v in s["estimate"]], dtype=float)
             ax.plot(t, est, "-" if i == 0 else "--", lw=1.3 if i == 0 else 0.9, label=method)  # NaN gaps stay empty
         ax.axhline(0.0, color="0.7", lw=0.8)
+        truth = np.asarray(items[0][1]["truth"], dtype=float)
+        lo, hi = float(np.nanmin(truth)), float(np.nanmax(truth))
+        span = max(hi - lo, 0.05)
+        ax.set_ylim(min(lo, 0.0) - 0.5 * span, hi + 0.8 * span)  # estimates far off the truth leave the axis
         ax.set_xlabel("time (s)")
         ax.set_ylabel("looming L (1/s)")
-        ax.set_title(f"{seq}, point {point} ({mode} track)", fontsize=10)
+        ax.set_title(f"{seq}, point {point} ({mode} track; estimates beyond the axis clipped)", fontsize=10)
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
         paths.append(_save(fig, Path(out) / f"{seq}_point{point}_{mode}.png"))
