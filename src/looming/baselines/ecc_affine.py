@@ -28,6 +28,7 @@ import cv2
 import numpy as np
 
 from ..core.results import LoomingError
+from ..core.validate import check_ranges
 from .common import ScaleStep, ScaleStepMethod, central_window, pyramid
 
 __all__ = ["EccAffineConfig", "ecc_log_scale", "EccAffineMethod"]
@@ -76,6 +77,12 @@ class EccAffineConfig:
     init_rotations_deg: tuple[float, ...] = (0.0, -6.0, 6.0)
     margin_px: int = 16
     scheme: str = "constant_speed"
+
+    def __post_init__(self) -> None:
+        check_ranges(self, {"levels": (1, 8), "iterations": (1, 1000), "eps": (0.0, 1.0), "gauss_filt_size": (0, 31), "min_contrast": (0.0, 1.0),
+                            "min_correlation": (-1.0, 1.0), "init_scales": (0.2, 5.0), "init_rotations_deg": (-180.0, 180.0), "margin_px": (0, 512)})
+        if self.gauss_filt_size > 1 and self.gauss_filt_size % 2 == 0:
+            raise LoomingError(f"gauss_filt_size must be odd (or 0/1 for none), got {self.gauss_filt_size}")
 
 
 def _ecc(template: np.ndarray, image: np.ndarray, W: np.ndarray, criteria: tuple) -> tuple[float, np.ndarray]:

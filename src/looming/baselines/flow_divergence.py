@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 
 from ..core.results import LoomingError
-from ..core.validate import check_choice
+from ..core.validate import check_choice, check_ranges
 from .common import ScaleStep, ScaleStepMethod
 
 __all__ = ["FlowDivergenceConfig", "affine_fit_to_flow", "flow_divergence_log_scale", "FlowDivergenceMethod"]
@@ -76,6 +76,7 @@ class FlowDivergenceConfig:
     def __post_init__(self) -> None:
         check_choice("preset", self.preset, tuple(_PRESETS))
         check_choice("scale_from", self.scale_from, ("divergence", "det"))
+        check_ranges(self, {"fit_border_px": (0, 256), "robust_iterations": (0, 20), "min_contrast": (0.0, 1.0), "margin_px": (0, 512)})
 
 
 def affine_fit_to_flow(flow: np.ndarray, center_xy: tuple[float, float], mask: np.ndarray | None = None, robust_iterations: int = 0) -> tuple[np.ndarray, np.ndarray, float]:

@@ -48,7 +48,7 @@ import cv2
 import numpy as np
 
 from ..core.results import LoomingError
-from ..core.validate import check_choice
+from ..core.validate import check_choice, check_ranges
 from .common import ScaleStep, ScaleStepMethod, central_window, pyramid
 
 __all__ = ["MODELS", "HornConfig", "horn_log_scale", "HornMethod"]
@@ -110,6 +110,8 @@ class HornConfig:
 
     def __post_init__(self) -> None:
         check_choice("model", self.model, MODELS)
+        check_ranges(self, {"levels": (1, 8), "iterations": (1, 100), "tol": (0.0, 1.0), "blur_sigma_px": (0.0, 20.0), "min_gradient": (0.0, 1.0),
+                            "max_abs_log_scale": (0.01, 3.0), "init_scales": (0.2, 5.0), "margin_px": (0, 512), "focal_px": (1e-6, 1e9)})
 
 
 def _centred_grid(n: int, level: int, c0: float) -> tuple[np.ndarray, np.ndarray]:

@@ -26,6 +26,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from ..core.validate import check_ranges
 from .common import ScaleStep, ScaleStepMethod
 
 __all__ = ["KeypointScaleConfig", "detect_orb", "median_distance_ratio", "keypoint_log_scale", "KeypointScaleMethod"]
@@ -65,6 +66,10 @@ class KeypointScaleConfig:
     max_pairs: int = 20000
     margin_px: int = 32
     scheme: str = "constant_speed"
+
+    def __post_init__(self) -> None:
+        check_ranges(self, {"n_features": (8, 100000), "fast_threshold": (1, 255), "max_hamming": (0, 256), "min_matches": (3, 100000),
+                            "min_pair_dist_px": (0.0, 10000.0), "max_pairs": (1, 10_000_000), "margin_px": (0, 512)})
 
 
 def detect_orb(patch: np.ndarray, window_px: int, config: KeypointScaleConfig = KeypointScaleConfig(), orb: Any = None) -> tuple[np.ndarray, np.ndarray | None]:

@@ -50,6 +50,10 @@ def bench(
         for p in cfg.real:
             load_sequence(p, max_frames=3)  # a bad folder fails now, before anything is rendered
     cfg.method_names()  # fail early on an unknown method
+    if out is not None:
+        from ..core.io import writable_dir
+
+        writable_dir(out)  # and on a folder it cannot write, before the work
     import cv2
 
     progress = None if quiet else (lambda msg: typer.echo(msg, err=True))

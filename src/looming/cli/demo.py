@@ -25,7 +25,7 @@ def demo(
     end_mm: float = typer.Option(400.0, "--end-mm"),
 ) -> None:
     """The suite on the embedded textures, figures and a markdown summary into OUT, the table printed."""
-    from ..core.io import atomic_write_json, atomic_write_text, ensure_dir
+    from ..core.io import atomic_write_json, atomic_write_text, writable_dir
     from ..core.methods import available_methods
     from ..evaluation.figures import suite_figures
     from ..evaluation.reports import demo_summary_markdown, suite_table_markdown
@@ -37,7 +37,7 @@ def demo(
     for t in texs:
         load_texture(t)
     kw = scene_options(start_mm, step_mm, end_mm, 200)
-    ensure_dir(out)
+    writable_dir(out)
     rows, results = run_suite_with_progress(texs, methods, quiet=False, **kw)
     table = suite_table_markdown(rows)
     atomic_write_json(out / "suite.json", {"rows": [r.to_dict() for r in rows]})

@@ -26,7 +26,7 @@ def evaluate(
     progress: Optional[bool] = typer.Option(None, "--progress/--no-progress", help="progress bar on stderr (default: on a terminal)"),
 ) -> None:
     """Median relative looming error, motion-in-depth error, validity and false alarms of every method on every point."""
-    from ..core.io import atomic_write_json, atomic_write_text, ensure_dir
+    from ..core.io import atomic_write_json, atomic_write_text, writable_dir
     from ..evaluation.real import MODES, load_sequence
     from ..evaluation.real import evaluate as run_evaluate
     from ..evaluation.reports import real_table_markdown
@@ -37,9 +37,9 @@ def evaluate(
         raise LoomingError(f"--mode must be given, tracked or both, got {mode!r}")
     if max_frames is not None and max_frames < 3:
         raise LoomingError(f"--max-frames must be >= 3, got {max_frames}")
-    if out is not None:
-        ensure_dir(out)  # fail now, not after the work
     seqs = [load_sequence(p, max_frames) for p in sequences]  # every folder checked before any work
+    if out is not None:
+        writable_dir(out)  # fail now, not after the work
     total = sum(len(s.points) for s in seqs) * len(ms) * len(modes)
     bar = progress_bar(progress, total, "evaluate")
 

@@ -44,6 +44,9 @@ def approach(
         texture=texture, slant_deg=slant, tilt_deg=tilt, rotation_deg_per_step=rotation_deg_per_step,
         start_mm=start_mm, step_mm=step_mm, end_mm=end_mm, window_px=window_px, effects=camera_effects(camera),
     )
+    from ..core.io import writable_dir
+
+    writable_dir(out)  # every argument checked: now the folder, before any work
     rendered = scene.rendered()
     results = [run_approach(rendered, m, slant_rate=slant_rate) for m in methods]  # type: ignore[arg-type]
     tag = f"{results[0].texture}_slant{slant:g}" + (f"_rot{rotation_deg_per_step:+g}" if rotation_deg_per_step else "")
@@ -114,6 +117,10 @@ def suite(
     for t in texs:
         load_texture(t)  # fail early on an unknown texture
     kw = scene_options(start_mm, step_mm, end_mm, window_px, camera)
+    if out is not None:
+        from ..core.io import writable_dir
+
+        writable_dir(out)
     rows, results = run_suite_with_progress(texs, methods, quiet=as_json, hindsight=hindsight, **kw)
     payload = {"rows": [r.to_dict() for r in rows], "camera": camera}
     if out is not None:

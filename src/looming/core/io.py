@@ -11,7 +11,7 @@ from typing import Any, Iterator
 
 from .results import LoomingError, json_safe
 
-__all__ = ["atomic_path", "atomic_write_text", "atomic_write_json", "ensure_dir", "writable_path"]
+__all__ = ["atomic_path", "atomic_write_text", "atomic_write_json", "ensure_dir", "writable_dir", "writable_path"]
 
 
 def writable_path(path: str | os.PathLike, what: str) -> Path:
@@ -23,6 +23,20 @@ def writable_path(path: str | os.PathLike, what: str) -> Path:
         raise LoomingError(f"cannot write {what} {p}: {exc.strerror or exc}") from None
     if p.is_dir() or not os.access(p.parent, os.W_OK):
         raise LoomingError(f"cannot write {what} {p}: not a writable file path")
+    return p
+
+
+def writable_dir(path: str | os.PathLike, what: str = "output folder") -> Path:
+    """``path`` created if need be and checked writable, before any work: a LoomingError otherwise."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise LoomingError(f"{what} {p} is a file, not a folder")
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise LoomingError(f"cannot create {what} {p}: {exc.strerror or exc}") from None
+    if not os.access(p, os.W_OK):
+        raise LoomingError(f"cannot write into {what} {p}")
     return p
 
 

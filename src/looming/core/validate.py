@@ -24,6 +24,7 @@ __all__ = [
     "check_time",
     "check_optional_rate",
     "check_choice",
+    "check_ranges",
 ]
 
 
@@ -99,3 +100,22 @@ def check_choice(name: str, value: Any, choices: tuple[str, ...] | list[str]) ->
     if not isinstance(value, str) or value not in choices:
         raise LoomingError(f"{name} must be one of {', '.join(map(str, choices))}, got {value!r}")
     return value
+
+
+def check_ranges(obj: Any, ranges: dict[str, tuple[float | None, float | None]]) -> None:
+    """Check numeric fields of a config: ``{name: (lo, hi)}`` (None: open); ints stay ints.
+
+    Tuples of numbers are checked element by element.
+    """
+    for name, (lo, hi) in ranges.items():
+        v = getattr(obj, name)
+        if v is None:
+            continue
+        vals = v if isinstance(v, tuple) else (v,)
+        if isinstance(v, tuple) and not v:
+            raise LoomingError(f"{name} must not be empty")
+        for x in vals:
+            if isinstance(x, (numbers.Integral, np.integer)) and not isinstance(x, (bool, np.bool_)):
+                check_int(name, x, None if lo is None else math.ceil(lo), None if hi is None else math.floor(hi))
+            else:
+                check_real(name, x, lo, hi)

@@ -32,6 +32,7 @@ import cv2
 import numpy as np
 
 from ..core.results import LoomingError
+from ..core.validate import check_ranges
 
 __all__ = [
     "PaperDensityConfig",
@@ -121,6 +122,7 @@ class PaperDensityConfig:
             raise LoomingError(f"max_slant_deg must be in (0, 90), got {self.max_slant_deg!r}")
         if self.margin_px < 0:
             raise LoomingError(f"margin_px must be >= 0, got {self.margin_px!r}")
+        check_ranges(self, {"threshold": (0.0, 100.0), "n_lines": (4, 1024), "lines_per_direction": (1, 256), "margin_px": (0, 512)})
 
 
 @dataclass(frozen=True)

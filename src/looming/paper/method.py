@@ -20,6 +20,7 @@ from ..core.geometry import Camera
 from ..core.image import extract_window
 from ..core.options import config_from_options
 from ..core.results import LoomingError, LoomingEstimate
+from ..core.validate import check_ranges
 from .density import PaperDensityConfig, paper_density, threshold_from_window
 from .slant import paper_slant_from_directional
 
@@ -145,6 +146,7 @@ class PaperConfig:
             raise LoomingError(f"average must be >= 1, got {self.average}")
         if self.min_count < 1:
             raise LoomingError(f"min_count must be >= 1, got {self.min_count}")
+        check_ranges(self, {"average": (1, 10000), "min_count": (1, 10_000_000)})
 
 
 class PaperMethod:

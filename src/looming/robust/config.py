@@ -10,6 +10,7 @@ import numpy as np
 
 from ..core.options import config_from_options
 from ..core.results import LoomingError
+from ..core.validate import check_ranges
 
 __all__ = ["RobustConfig"]
 
@@ -216,6 +217,13 @@ class RobustConfig:
     confidence_contrast_factor: float = 5.0
 
     def __post_init__(self) -> None:
+        check_ranges(self, {
+            "n_log_radius": (8, 256), "n_orient": (8, 256), "history": (1, 1000), "iterations": (1, 50), "slant_frames": (1, 1000),
+            "perspective_slant_every": (0, 1000), "slant_rate_frames": (2, 1000), "fusion_pairs": (1, 100), "consensus_below_px": (0, 100000),
+            "min_contrast": (0.0, 1.0), "max_fine_ratio": (0.0, 1e3), "min_match_corr": (-1.0, 1.0), "strain_noise": (0.0, 10.0),
+            "min_motion_slant_change_rad": (0.0, 1.5), "fusion_recency": (0.0, 1.0), "renew_below_corr": (-1.0, 1.0), "renew_log_scale": (1e-4, 100.0),
+            "blur_cut": (0.0, 1e3), "spectral_outlier_sigma": (0.0, 100.0),
+        })
         if not (np.isfinite(self.min_wavelength_px) and self.min_wavelength_px >= 2.0):
             raise LoomingError(f"min_wavelength_px must be >= 2, got {self.min_wavelength_px!r}")
         if not (0.0 <= self.blurred_min_wavelength_frac < self.max_wavelength_frac):

@@ -35,10 +35,14 @@ from ..core.geometry import (
     rotation_fixating,
 )
 from ..core.results import LoomingError
+from ..core.validate import check_int, check_real
 from .render import CameraEffects, render_plane
 from .textures import Texture, load_texture
 
-__all__ = ["DEFAULT_CAMERA", "ApproachScene", "RenderedScene", "SceneFrame", "FreeCameraScene", "FreeCameraFrame"]
+#: the most frames a rendered approach may have (a typo in a step is an error, not hours of rendering)
+MAX_FRAMES = 10_000
+
+__all__ = ["MAX_FRAMES", "DEFAULT_CAMERA", "ApproachScene", "RenderedScene", "SceneFrame", "FreeCameraScene", "FreeCameraFrame"]
 
 DEFAULT_CAMERA = Camera(width=512, height=512, focal_px=800.0)
 
@@ -107,9 +111,17 @@ class ApproachScene:
 
     def __post_init__(self) -> None:
         for name in ("start_mm", "step_mm", "end_mm", "frame_period_s"):
-            v = float(getattr(self, name))
-            if not math.isfinite(v) or v <= 0:
+            v = check_real(name.replace("_", "-"), getattr(self, name))
+            if v <= 0:
                 raise LoomingError(f"{name.replace('_', '-')} must be positive, got {v:g}")
+        for name in ("slant_deg", "tilt_deg", "rotation_deg_per_step"):
+            check_real(name.replace("_deg", "").replace("_", "-"), getattr(self, name))
+        check_int("window-px", self.window_px, 16)
+        check_int("supersample", self.supersample, 1, 16)
+        check_int("margin-px", self.margin_px, 0, 1024)
+        n = (self.start_mm - self.end_mm) / self.step_mm + 1
+        if n > MAX_FRAMES:
+            raise LoomingError(f"the approach would have {n:.3g} frames (more than {MAX_FRAMES}); take a larger step-mm")
         if self.end_mm >= self.start_mm:
             raise LoomingError(f"end-mm ({self.end_mm:g}) must be below start-mm ({self.start_mm:g})")
         if self.window_px > min(self.camera.width, self.camera.height):
