@@ -105,6 +105,7 @@ class Camera:
     @staticmethod
     def from_hfov(width: int, height: int, hfov_deg: float) -> "Camera":
         """Camera whose horizontal field of view is ``hfov_deg`` degrees."""
+        width, height = check_int("camera width", width, 8, 1_000_000), check_int("camera height", height, 8, 1_000_000)
         hfov_deg = check_real("hfov_deg", hfov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
         f = (width / 2.0) / np.tan(np.radians(hfov_deg) / 2.0)
         return Camera(width=width, height=height, focal_px=float(f))

@@ -12,7 +12,7 @@ from ..core.geometry import Camera
 from ..core.image import gray_frame
 from ..core.methods import DEFAULT_METHOD
 from ..core.results import LoomingError, LoomingEstimate
-from ..core.validate import check_time
+from ..core.validate import check_time, check_xy
 from .tracking import FixationTracker, TrackerConfig, choose_fixation
 from .virtual import virtual_fixation_frame, virtual_window_inside
 
@@ -78,7 +78,7 @@ class VideoLoomingEstimator:
                 raise LoomingError(f"fixation must be 'auto' or (x, y), got {fixation!r}")
             self._fixation_spec: str | tuple[float, float] = fixation
         else:
-            fx, fy = (float(v) for v in fixation)
+            fx, fy = check_xy("fixation", fixation)
             if not camera.contains((fx, fy)):
                 raise LoomingError(f"fixation point ({fx:g}, {fy:g}) lies outside the {camera.width} x {camera.height} image")
             self._fixation_spec = (fx, fy)

@@ -1,0 +1,21 @@
+"""Hostile calls of every public entry point and method (tests/fuzz_cases.py): each one returns a result
+(a valid, finite estimate or an invalid one with a reason) or raises LoomingError in one line; nothing
+else, no input changed, no caller's array kept.  benchmarks/fuzz.py runs 100,000 of them."""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from fuzz_cases import describe_defect, run_case
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+
+@settings(max_examples=600, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1))
+def test_hostile_calls_end_in_a_result_or_one_looming_error(seed):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        kind, outcome = run_case(np.random.default_rng(seed))
+    assert outcome in ("ok", "looming_error"), describe_defect(seed)
