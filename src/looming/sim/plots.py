@@ -81,28 +81,36 @@ def plot_topview(results: Sequence[Any], path: str | Path, title: str | None = N
 
 def annotate_frame(rgb: np.ndarray, loop: Any) -> np.ndarray:
     """The camera image (BGR, for OpenCV) with the measuring window, the head's mode,
-    the looming measured at the window and the threat ranking drawn on it."""
+    the looming measured at the window and the threat ranking drawn on it.
+
+    Every text fits the frame (wrapped, or shortened with ``...``;
+    :mod:`looming.core.text`), at 320 x 240 too."""
     import cv2
 
+    from ..core.text import draw_text_panel, fit_text_lines, text_width_px
+
     img = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR)
+    h, w = img.shape[:2]
     head = loop.perception.last
     win = loop.config.perception.window_px
     cx, cy = head.window_xy
     if not (math.isfinite(cx) and math.isfinite(cy)):
-        cx, cy = (img.shape[1] - 1) / 2.0, (img.shape[0] - 1) / 2.0
+        cx, cy = (w - 1) / 2.0, (h - 1) / 2.0
     color = (0, 0, 255) if head.mode == "fixate" else (255, 160, 0)
     x0, y0 = int(round(cx - win / 2)), int(round(cy - win / 2))
     cv2.rectangle(img, (x0, y0), (x0 + win, y0 + win), color, 1)
-    font = cv2.FONT_HERSHEY_SIMPLEX
+    scale = 0.38 * max(1.0, w / 640.0)
     label = head.mode
     if math.isfinite(head.looming_per_s):
         label += f"  L={head.looming_per_s:+.2f}/s"
-    cv2.putText(img, label, (x0, max(10, y0 - 4)), font, 0.38, color, 1, cv2.LINE_AA)
+    label = fit_text_lines([label], w - 8, scale, max_lines=1)[0]
+    lx = min(max(4, x0), w - 4 - text_width_px(label, scale))  # kept inside the frame on the right
+    cv2.putText(img, label, (lx, max(10, y0 - 4)), cv2.FONT_HERSHEY_SIMPLEX, scale, color, 1, cv2.LINE_AA)
     d = loop.decision
     top = f"t={loop.t_s:4.1f}s  pan={math.degrees(loop.sim.pan_rad):+4.0f}deg"
     if d is not None:
         top += f"  max L={d.top_looming_per_s:.2f}/s" + ("  AVOID" if d.avoiding else "")
-    cv2.putText(img, top, (4, 12), font, 0.38, (20, 20, 20), 1, cv2.LINE_AA)
+    draw_text_panel(img, [top], [(255, 255, 255)], (0, 0), font_scale=scale, max_lines=2, darken=0.5)
     return img
 
 
