@@ -141,3 +141,25 @@ def test_off_axis_density_law(range_mm, slant_deg, tilt_deg, dx, dy):
     p = np.array([dx, dy, cam.focal_px])
     want = np.cos(theta_p) * np.linalg.norm(p) ** 3 / (R**2 * cam.focal_px)
     assert abs(np.linalg.det(J)) == pytest.approx(want, rel=1e-6)
+
+
+def test_distorted_rendering_is_undone_by_opencvs_own_undistortion():
+    """Two implementations agree: rendering through the lens (its inverse, iterated) and OpenCV's
+    forward lens model (``initUndistortRectifyMap``) undoing it give back the pinhole rendering."""
+    cam = Camera(240, 180, 220.0)
+    dist = np.array([-0.3, 0.08, 0.001, -0.001, 0.0])
+    tex = load_texture("gravel")
+    plane = plane_from_slant_tilt(700.0, np.radians(20), 0.3)
+    pinhole = render_plane(cam, tex, plane, supersample=3)
+    distorted = render_plane(cam, tex, plane, supersample=3, distortion=dist)
+    mx, my = cv2.initUndistortRectifyMap(cam.K, dist, None, cam.K, (cam.width, cam.height), cv2.CV_32FC1)
+    undone = cv2.remap(distorted, mx, my, cv2.INTER_CUBIC)
+    c = (slice(20, 160), slice(25, 215))  # away from the corners, where the undistorted view needs pixels beyond the frame
+    blur = lambda im: cv2.GaussianBlur(im, (0, 0), 1.0)  # noqa: E731 - compare above the resampling's finest detail
+    # measured 0.0020; with k1 10 % off (-0.27) it is 0.0084, and the distortion itself (up to 9.5 px here) gives 0.095
+    assert np.abs(blur(undone)[c] - blur(pinhole)[c]).mean() < 0.004
+    assert np.abs(distorted[c] - pinhole[c]).mean() > 0.08
+    # the centre does not move: OpenCV's distortion is centred on the principal point
+    from looming.core.geometry import undistort_pixels
+
+    np.testing.assert_allclose(undistort_pixels(np.array([[cam.cx, cam.cy]]), cam.K, dist), [[cam.cx, cam.cy]], atol=1e-9)

@@ -40,6 +40,7 @@ __all__ = [
     "looming_from_range_fn",
     "rotation_about_axis",
     "rotation_fixating",
+    "undistort_pixels",
 ]
 
 
@@ -288,3 +289,35 @@ def rotation_fixating(camera: Camera, xy: tuple[float, float]) -> np.ndarray:
     if s < 1e-12:
         return np.eye(3)
     return rotation_about_axis(axis / s, math.atan2(s, c))
+
+
+def undistort_pixels(points_px: np.ndarray, K: np.ndarray, dist: np.ndarray, P: np.ndarray | None = None) -> np.ndarray:
+    """Pixels of a distorting camera -> pixels of the ideal camera ``P`` (``K`` when None), iterated to convergence.
+
+    OpenCV's lens model (``cv2.projectPoints``, coefficients ``k1 k2 p1 p2 [k3 ...]``)
+    inverted by its iterative solver until the step is below 1e-10 (at most
+    50 iterations; its default, 5 fixed iterations, leaves errors towards
+    the corners of a strongly distorted image).
+
+    Parameters
+    ----------
+    points_px : ndarray (N, 2)
+    K : ndarray (3, 3)
+    dist : ndarray (n,)
+    P : ndarray (3, 3), optional
+
+    Returns
+    -------
+    ndarray (N, 2)
+    """
+    import cv2
+
+    pts = np.ascontiguousarray(np.asarray(points_px, dtype=np.float64).reshape(-1, 1, 2))
+    d = np.asarray(dist, dtype=np.float64).ravel()
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+    P = K if P is None else P
+    if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4: the iterated solver has its own name
+        out = cv2.undistortPointsIter(pts, K, d, None, P, crit)
+    else:
+        out = cv2.undistortPoints(pts, K, d, None, None, P, crit)
+    return out.reshape(-1, 2)

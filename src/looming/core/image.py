@@ -6,7 +6,7 @@ import numpy as np
 
 from .results import LoomingError
 
-__all__ = ["to_gray_float", "gray_frame", "window_bounds", "extract_window"]
+__all__ = ["to_gray_float", "check_frame", "gray_frame", "window_bounds", "extract_window"]
 
 
 def to_gray_float(frame: np.ndarray) -> np.ndarray:
@@ -30,17 +30,27 @@ def to_gray_float(frame: np.ndarray) -> np.ndarray:
     return _scale(a)
 
 
+def check_frame(frame: np.ndarray, shape: tuple[int, int], name: str = "frame") -> np.ndarray:
+    """``frame`` itself, checked (without converting it) to be what :func:`to_gray_float` takes, of
+    ``shape`` = (height, width); LoomingError otherwise."""
+    if not isinstance(frame, np.ndarray):
+        raise LoomingError(f"{name} must be a NumPy array, got {type(frame).__name__}")
+    if not (frame.ndim == 2 or (frame.ndim == 3 and frame.shape[2] in (3, 4))):
+        raise LoomingError(f"{name} must be a 2-D grey or (H, W, 3) colour array, got shape {frame.shape}")
+    if not (frame.dtype in (np.uint8, np.uint16) or np.issubdtype(frame.dtype, np.floating)):
+        raise LoomingError(f"{name} dtype must be uint8, uint16 or float, got {frame.dtype}")
+    if frame.shape[:2] != tuple(shape):
+        raise LoomingError(f"{name} is {frame.shape[1]} x {frame.shape[0]} but the camera is {shape[1]} x {shape[0]}")
+    return frame
+
+
 def gray_frame(frame: np.ndarray, shape: tuple[int, int], name: str = "frame") -> np.ndarray:
     """:func:`to_gray_float` of ``frame``, checked to be ``shape`` = (height, width).
 
     The result never aliases the caller's buffer (a caller that reuses one
     array for every frame must not change what an estimator has kept).
     """
-    if not isinstance(frame, np.ndarray):
-        raise LoomingError(f"{name} must be a NumPy array, got {type(frame).__name__}")
-    gray = to_gray_float(frame)
-    if gray.shape != tuple(shape):
-        raise LoomingError(f"{name} is {gray.shape[1]} x {gray.shape[0]} but the camera is {shape[1]} x {shape[0]}")
+    gray = to_gray_float(check_frame(frame, shape, name))
     if np.shares_memory(gray, frame):
         gray = gray.copy()
     return gray

@@ -3,7 +3,7 @@
 * :mod:`.textures`: scikit-image photos, synthetic printed patterns, image
   files, the Brodatz plates (read from ``../shared``, never copied);
 * :mod:`.render`: exact box-integral rendering of textured planes, camera effects;
-* :mod:`.scenes`: the paper's fixated approach and a free (non-fixating) camera;
+* :mod:`.scenes`: the paper's fixated approach, a free (non-fixating) camera, two planes side by side;
 * :mod:`.conditions`: the benchmark's conditions rendered from them.
 """
 
@@ -15,6 +15,8 @@ from .scenes import (
     FreeCameraScene,
     RenderedScene,
     SceneFrame,
+    TwoPlaneFrame,
+    TwoPlaneScene,
 )
 from .textures import (
     ISOTROPIC,
@@ -36,6 +38,8 @@ __all__ = [
     "FreeCameraScene",
     "RenderedScene",
     "SceneFrame",
+    "TwoPlaneFrame",
+    "TwoPlaneScene",
     "ISOTROPIC",
     "Texture",
     "brodatz_dir",

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from ..core.geometry import Camera, CameraPose, Plane, homography_image_from_plane
+from ..core.geometry import Camera, CameraPose, Plane, homography_image_from_plane, undistort_pixels
 from ..core.results import LoomingError
 from .textures import Texture
 
@@ -90,6 +90,7 @@ def render_plane(
     background: float = 0.5,
     effects: CameraEffects | None = None,
     rng: np.random.Generator | int | None = None,
+    distortion: np.ndarray | tuple[float, ...] | None = None,
 ) -> np.ndarray:
     """Render ``texture`` printed on ``plane`` as seen by ``camera`` at ``pose``.
 
@@ -111,6 +112,12 @@ def render_plane(
         Blur, gain/offset and noise applied afterwards.
     rng : Generator, int or None
         Randomness for the noise.
+    distortion : array-like, optional
+        Lens distortion of the camera (OpenCV's coefficients ``k1 k2 p1 p2
+        [k3 ...]`` with ``camera.K``): each sub-sample of the distorted image
+        reads the scene along the ray of its undistorted position
+        (:func:`looming.core.geometry.undistort_pixels`), so the rendering is the distorted
+        camera's exactly (the mip level ignores the distortion's local scale).
 
     Returns
     -------
@@ -129,8 +136,14 @@ def render_plane(
     sub = (np.arange(s) + 0.5) / s - 0.5
     xs = (np.arange(x0, x1)[:, None] + sub[None, :]).reshape(-1)
     ys = (np.arange(y0, y1)[:, None] + sub[None, :]).reshape(-1)
-    # the sub-sample grid as a row and a column (broadcast: the same numbers as a meshgrid, less memory)
-    X, Y = xs[None, :], ys[:, None]
+    if distortion is not None:
+        # the distorted sub-sample positions -> where their rays meet an ideal camera's image
+        Xg, Yg = np.meshgrid(xs, ys)
+        und = undistort_pixels(np.stack([Xg.ravel(), Yg.ravel()], axis=1), camera.K, np.asarray(distortion, dtype=np.float64))
+        X, Y = und[:, 0].reshape(Xg.shape), und[:, 1].reshape(Xg.shape)
+    else:
+        # the sub-sample grid as a row and a column (broadcast: the same numbers as a meshgrid, less memory)
+        X, Y = xs[None, :], ys[:, None]
     den = G[2, 0] * X + G[2, 1] * Y + G[2, 2]
     U = (G[0, 0] * X + G[0, 1] * Y + G[0, 2]) / den
     V = (G[1, 0] * X + G[1, 1] * Y + G[1, 2]) / den
@@ -139,10 +152,13 @@ def render_plane(
     det_g = abs(np.linalg.det(G))
     levels = _pyramid(texture)
     border = _BORDER[texture.border]
-    # den is linear in (x, y): its extremes over the rectangle are at the corners.
-    den_corners = np.array([G[2, 0] * x + G[2, 1] * y + G[2, 2] for x in (xs[0], xs[-1]) for y in (ys[0], ys[-1])])
-    same_sign = bool(np.all(den_corners > 0) or np.all(den_corners < 0))
-    if same_sign and np.sqrt(det_g / np.abs(den_corners).min() ** 3) / s <= 1.0:
+    if distortion is None:
+        # den is linear in (x, y): its extremes over the rectangle are at the corners.
+        den_ext = np.array([G[2, 0] * x + G[2, 1] * y + G[2, 2] for x in (xs[0], xs[-1]) for y in (ys[0], ys[-1])])
+    else:
+        den_ext = np.array([den.min(), den.max()])
+    same_sign = bool(np.all(den_ext > 0) or np.all(den_ext < 0))
+    if same_sign and np.sqrt(det_g / np.abs(den_ext).min() ** 3) / s <= 1.0:
         # the texture is magnified everywhere: level 0 alone, with weight 1 (what the blend below gives)
         mapx = ((U + 0.5) / 1.0 - 0.5).astype(np.float32)
         mapy = ((V + 0.5) / 1.0 - 0.5).astype(np.float32)
@@ -164,7 +180,7 @@ def render_plane(
             sample = cv2.remap(levels[k], mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=border)
             acc += wk.astype(np.float32) * sample
     # Rays that do not meet the plane in front of the camera see the background.
-    if not _all_rays_hit_plane(camera, plane, pose, xs, ys):
+    if distortion is not None or not _all_rays_hit_plane(camera, plane, pose, xs, ys):
         hit = _rays_hit_plane(camera, plane, pose, X, Y)
         acc = np.where(hit, acc, np.float32(background))
     block = acc.reshape(y1 - y0, s, x1 - x0, s).mean(axis=(1, 3))

@@ -13,7 +13,13 @@ fig. 14 experiment, whose slant rate came from an encoder.
 
 :class:`FreeCameraScene`: a camera without a fixating head approaching a
 textured plane while the point it started on drifts in the image, with the
-ground truth of that point: the sequences of the video tests and benchmarks.
+ground truth of that point (and of any surface point, for re-fixated ones),
+optionally through a distorting lens: the sequences of the video tests and
+benchmarks.
+
+:class:`TwoPlaneScene`: two fronto-parallel planes at different ranges side
+by side in one view, the camera approaching both: the looming map's and the
+time-to-contact warning's test.
 """
 
 from __future__ import annotations
@@ -33,12 +39,13 @@ from ..core.geometry import (
     range_along_ray_mm,
     rotation_about_axis,
     rotation_fixating,
+    undistort_pixels,
 )
 from ..core.results import LoomingError
 from .render import CameraEffects, render_plane
 from .textures import Texture, load_texture
 
-__all__ = ["DEFAULT_CAMERA", "ApproachScene", "RenderedScene", "SceneFrame", "FreeCameraScene", "FreeCameraFrame"]
+__all__ = ["DEFAULT_CAMERA", "ApproachScene", "RenderedScene", "SceneFrame", "FreeCameraScene", "FreeCameraFrame", "TwoPlaneScene", "TwoPlaneFrame"]
 
 DEFAULT_CAMERA = Camera(width=512, height=512, focal_px=800.0)
 
@@ -223,6 +230,10 @@ class FreeCameraScene:
 
     ``roi_px`` renders only a square of that side around the true projection
     (None: the whole frame).
+
+    ``distortion`` (OpenCV coefficients ``k1 k2 p1 p2 [k3]`` with the
+    camera's matrix) renders through a distorting lens; ``point_xy`` is then
+    where the point is seen in the (distorted) frame.
     """
 
     texture: str | Texture = "blobs"
@@ -242,6 +253,7 @@ class FreeCameraScene:
     roi_px: int | None = None
     effects: CameraEffects | None = None
     seed: int = 0
+    distortion: tuple[float, ...] | None = None
 
     @property
     def n_frames(self) -> int:
@@ -272,9 +284,50 @@ class FreeCameraScene:
             pose = CameraPose(R_cam_from_world=rotation_fixating(self.camera, xy) @ R, center_world=c)
         return pose
 
-    def point_xy_at(self, t_s: float) -> tuple[float, float]:
-        xy = self.camera.project(self.pose_at(t_s).cam_from_world(self.point_world))[0]
+    def ideal_xy_at(self, t_s: float, point_world: np.ndarray | None = None) -> tuple[float, float]:
+        """The projection of ``point_world`` (``P`` by default) by the ideal (undistorted) camera."""
+        X = self.point_world if point_world is None else np.asarray(point_world, dtype=float)
+        xy = self.camera.project(self.pose_at(t_s).cam_from_world(X))[0]
         return (float(xy[0]), float(xy[1]))
+
+    def point_xy_at(self, t_s: float) -> tuple[float, float]:
+        """Where ``P`` is seen in the frame at ``t_s`` (through the lens, with ``distortion``)."""
+        return self._distort(self.ideal_xy_at(t_s))
+
+    def _distort(self, xy: tuple[float, float]) -> tuple[float, float]:
+        if self.distortion is None:
+            return xy
+        import cv2
+
+        cam = self.camera
+        ray = np.array([[(xy[0] - cam.cx) / cam.focal_px, (xy[1] - cam.cy) / cam.focal_px, 1.0]])
+        out, _ = cv2.projectPoints(ray, np.zeros(3), np.zeros(3), cam.K, np.asarray(self.distortion, dtype=np.float64))
+        return (float(out[0, 0, 0]), float(out[0, 0, 1]))
+
+    def _undistort(self, xy: tuple[float, float]) -> tuple[float, float]:
+        if self.distortion is None:
+            return (float(xy[0]), float(xy[1]))
+        out = undistort_pixels(np.array([xy], dtype=np.float64), self.camera.K, np.asarray(self.distortion, dtype=np.float64))
+        return (float(out[0, 0]), float(out[0, 1]))
+
+    def surface_point_at(self, t_s: float, xy: tuple[float, float]) -> np.ndarray | None:
+        """The world point of the plane seen at pixel ``xy`` of the frame at ``t_s`` (None when the ray misses it)."""
+        pose = self.pose_at(t_s)
+        ixy = self._undistort(xy)
+        d = pose.R_cam_from_world.T @ self.camera.ray_cam(ixy)
+        lam = range_along_ray_mm(self.camera, self.plane, pose, ixy)
+        return pose.center_world + lam * d if math.isfinite(lam) else None
+
+    def looming_of_point(self, t_s: float, point_world: np.ndarray) -> float:
+        """Instantaneous looming ``-(dR/dt)/R`` at ``t_s`` of a fixed surface point (eq. 1)."""
+        X = np.asarray(point_world, dtype=float)
+        return looming_from_range_fn(lambda t: float(np.linalg.norm(X - self.pose_at(t).center_world)), t_s)
+
+    def looming_at_pixel(self, t_s: float, xy: tuple[float, float]) -> float:
+        """The true looming at ``t_s`` of the surface point seen at pixel ``xy`` (NaN off the plane):
+        the truth of a tracked point wherever it was fixated."""
+        X = self.surface_point_at(t_s, xy)
+        return math.nan if X is None else self.looming_of_point(t_s, X)
 
     def range_at(self, t_s: float) -> float:
         """Range to ``P`` along the ray through its true projection."""
@@ -297,8 +350,81 @@ class FreeCameraScene:
             fx = self.effects
             if self.gain_flicker:
                 fx = replace(fx or CameraEffects(), gain=(fx or CameraEffects()).gain * (1.0 + self.gain_flicker * math.sin(k)))
-            img = render_plane(cam, tex, plane, pose, supersample=self.supersample, roi=roi, effects=fx, rng=rng)
+            img = render_plane(cam, tex, plane, pose, supersample=self.supersample, roi=roi, effects=fx, rng=rng, distortion=self.distortion)
             yield FreeCameraFrame(
                 index=k, t_s=t, image=img, point_xy=xy, range_mm=self.range_at(t),
                 looming_true_per_s=looming_from_range_fn(self.range_at, t), pose=pose,
+            )
+
+
+@dataclass(frozen=True)
+class TwoPlaneFrame:
+    """One frame of :class:`TwoPlaneScene` with the truth of both planes."""
+
+    index: int
+    t_s: float
+    image: np.ndarray = field(repr=False)
+    near_range_mm: float
+    far_range_mm: float
+    near_looming_per_s: float
+    far_looming_per_s: float
+
+
+@dataclass(frozen=True)
+class TwoPlaneScene:
+    """Two fronto-parallel textured planes at different ranges side by side, the camera approaching both.
+
+    The camera moves along its optical axis by ``step_mm`` per frame
+    (``frame_period_s`` apart), without turning.  The *near* plane is a
+    half-plane at depth ``near_mm`` on the left of the axis, the *far* one
+    at ``far_mm`` behind it: the near one fills the image columns left of
+    the principal point and the far one those right of it (the edge of the
+    near half-plane stays on the centre column as the camera moves along the
+    axis).  On a fronto-parallel plane every point has the same looming,
+    ``v / (Z - v t)`` (``-d ln R/dt`` with ``R`` proportional to depth), so
+    every window on one side has the truth of its plane.  ``far_contrast``
+    scales the far plane's contrast about mid-grey (above 1: the far plane
+    is the more textured, so a rule by texture alone picks it).
+    """
+
+    near_texture: str | Texture = "gravel"
+    far_texture: str | Texture = "gravel"
+    near_mm: float = 600.0
+    far_mm: float = 1200.0
+    step_mm: float = 10.0
+    n_frames: int = 21
+    frame_period_s: float = 0.1
+    far_contrast: float = 1.0
+    camera: Camera = Camera(320, 240, 300.0)
+    supersample: int = 2
+
+    def __post_init__(self) -> None:
+        last = (self.n_frames - 1) * self.step_mm
+        if not (0 < self.near_mm < self.far_mm) or last >= self.near_mm:
+            raise LoomingError(f"need 0 < near_mm < far_mm and the camera to stay short of the near plane (moves {last:g} mm)")
+
+    @property
+    def speed_mm_per_s(self) -> float:
+        return self.step_mm / self.frame_period_s
+
+    def looming_at(self, t_s: float, near: bool) -> float:
+        z = (self.near_mm if near else self.far_mm) - self.speed_mm_per_s * t_s
+        return self.speed_mm_per_s / z
+
+    def frames(self) -> Iterator[TwoPlaneFrame]:
+        cam = self.camera
+        texs = [t if isinstance(t, Texture) else load_texture(t) for t in (self.near_texture, self.far_texture)]
+        split = int(math.floor(cam.cx)) + 1  # columns < split: left of the principal point
+        for k in range(self.n_frames):
+            t = k * self.frame_period_s
+            c = np.array([0.0, 0.0, self.speed_mm_per_s * t])
+            pose = CameraPose(np.eye(3), c)
+            near = render_plane(cam, texs[0], plane_from_slant_tilt(self.near_mm), pose, self.supersample, roi=(0, 0, split, cam.height))
+            far = render_plane(cam, texs[1], plane_from_slant_tilt(self.far_mm), pose, self.supersample, roi=(split, 0, cam.width, cam.height))
+            if self.far_contrast != 1.0:
+                far = np.clip(0.5 + self.far_contrast * (far - 0.5), 0.0, 1.0).astype(np.float32)
+            img = np.concatenate([near[:, :split], far[:, split:]], axis=1)
+            yield TwoPlaneFrame(
+                index=k, t_s=t, image=img, near_range_mm=self.near_mm - c[2], far_range_mm=self.far_mm - c[2],
+                near_looming_per_s=self.looming_at(t, True), far_looming_per_s=self.looming_at(t, False),
             )
