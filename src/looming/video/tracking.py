@@ -21,8 +21,8 @@ Forward-backward error: automatic detection of tracking failures.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import Any, Callable
 
 import cv2
 import numpy as np
@@ -37,6 +37,10 @@ __all__ = [
     "track_fixation",
     "reacquire_fixation",
     "choose_fixation",
+    "fixation_candidates",
+    "texture_energy",
+    "frame_features",
+    "reference_features",
     "FixationTracker",
 ]
 
@@ -84,16 +88,20 @@ class TrackerConfig:
         ORB features detected in the whole frame when re-acquiring.
     reacquire_min_inliers : int
         Inliers needed to accept a re-acquisition.
+    reuse_corners : bool
+        Follow the corners tracked into a frame on into the next (detecting
+        afresh when fewer than half of ``max_points`` are left in the patch);
+        False detects corners around the point in every frame.
     """
 
     patch_px: int = 160
     search_px: int = 96
-    max_points: int = 200
+    max_points: int = 100
     min_inliers: int = 10
     min_inlier_fraction: float = 0.5
     quality: float = 0.01
     min_distance_px: float = 5.0
-    lk_win_px: int = 21
+    lk_win_px: int = 15
     lk_levels: int = 3
     fb_max_px: float = 1.0
     ransac_px: float = 1.5
@@ -102,6 +110,7 @@ class TrackerConfig:
     reacquire: bool = True
     orb_features: int = 2000
     reacquire_min_inliers: int = 15
+    reuse_corners: bool = True
 
     def __post_init__(self) -> None:
         if self.patch_px < 24:
@@ -165,6 +174,8 @@ def normalise_brightness(gray: np.ndarray, center_xy: tuple[float, float], size_
 
     A gain and offset of the frame (exposure, illumination) cancel, so that
     Lucas-Kanade, which assumes constant brightness, sees the same patch.
+    An 8-bit frame is mapped through a 256-entry table (the same numbers,
+    without converting the frame to floating point).
     """
     h, w = gray.shape
     half = size_px // 2
@@ -172,13 +183,19 @@ def normalise_brightness(gray: np.ndarray, center_xy: tuple[float, float], size_
     region = gray[max(0, y - half) : min(h, y + half + 1), max(0, x - half) : min(w, x + half + 1)]
     if region.size == 0:
         region = gray
+    if gray.dtype == np.uint8:
+        m, sd = cv2.meanStdDev(np.ascontiguousarray(region))
+        mean, std = float(m[0, 0]), float(sd[0, 0])
+        lut = np.clip(128.0 + 40.0 * (np.arange(256, dtype=np.float64) - mean) / max(std, 1e-6), 0, 255).astype(np.uint8)
+        return cv2.LUT(np.ascontiguousarray(gray), lut)
     mean = float(np.mean(region))
     std = float(np.std(region))
     out = 128.0 + 40.0 * (gray - mean) / max(std, 1e-6)
     return np.clip(out, 0, 255).astype(np.uint8)
 
 
-def _patch_mask(shape: tuple[int, int], center_xy: tuple[float, float], size_px: int) -> np.ndarray | None:
+def _patch_bounds(shape: tuple[int, int], center_xy: tuple[float, float], size_px: int) -> tuple[int, int, int, int] | None:
+    """``(x0, y0, x1, y1)`` of the ``size_px`` square around the point, clipped to the image; None when under 8 px."""
     h, w = shape
     half = size_px // 2
     x, y = int(round(center_xy[0])), int(round(center_xy[1]))
@@ -186,9 +203,65 @@ def _patch_mask(shape: tuple[int, int], center_xy: tuple[float, float], size_px:
     y0, y1 = max(0, y - half), min(h, y + half + 1)
     if x1 - x0 < 8 or y1 - y0 < 8:
         return None
+    return x0, y0, x1, y1
+
+
+def _patch_mask(shape: tuple[int, int], center_xy: tuple[float, float], size_px: int) -> np.ndarray | None:
+    b = _patch_bounds(shape, center_xy, size_px)
+    if b is None:
+        return None
+    x0, y0, x1, y1 = b
     mask = np.zeros(shape, dtype=np.uint8)
     mask[y0:y1, x0:x1] = 255
     return mask
+
+
+class _Patch:
+    """One frame's crop around a point, brightness-normalised to 8 bits.
+
+    The crop is the tracking patch plus the largest motion followed; each
+    frame is normalised once, around the point's last position, and then
+    serves as the newer frame of one step and the older frame of the next.
+    """
+
+    __slots__ = ("img", "off", "full_shape", "valid")
+
+    def __init__(self, gray: np.ndarray, center_xy: tuple[float, float], cfg: "TrackerConfig") -> None:
+        h, w = gray.shape
+        r = cfg.patch_px // 2 + cfg.search_px
+        cx = int(round(min(max(center_xy[0], 0.0), w - 1.0)))
+        cy = int(round(min(max(center_xy[1], 0.0), h - 1.0)))
+        x0, y0 = cx - r, cy - r  # every crop is (2 r + 1) square (Lucas-Kanade needs equal sizes), padded at the border
+        ix0, iy0, ix1, iy1 = max(0, x0), max(0, y0), min(w, cx + r + 1), min(h, cy + r + 1)
+        crop = gray[iy0:iy1, ix0:ix1]
+        u8 = normalise_brightness(crop, (center_xy[0] - ix0, center_xy[1] - iy0), 2 * cfg.patch_px)
+        pads = (iy0 - y0, y0 + 2 * r + 1 - iy1, ix0 - x0, x0 + 2 * r + 1 - ix1)
+        self.img = cv2.copyMakeBorder(u8, *pads, cv2.BORDER_REPLICATE) if any(pads) else u8
+        self.off = np.array([x0, y0], dtype=np.float32)
+        self.full_shape = (h, w)
+        self.valid = (pads[2], pads[0], pads[2] + (ix1 - ix0), pads[0] + (iy1 - iy0))  # the image's part of the crop
+
+    def corners(self, center_xy: tuple[float, float], cfg: "TrackerConfig") -> np.ndarray | None:
+        """Up to ``max_points`` corners (full-frame pixels, (N, 1, 2) float32) in the patch around the point."""
+        local = (center_xy[0] - float(self.off[0]), center_xy[1] - float(self.off[1]))
+        b = _patch_bounds(self.img.shape, local, cfg.patch_px)
+        if b is None:
+            return None
+        vx0, vy0, vx1, vy1 = self.valid
+        x0, y0, x1, y1 = max(b[0], vx0), max(b[1], vy0), min(b[2], vx1), min(b[3], vy1)
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            return None
+        p = cv2.goodFeaturesToTrack(self.img[y0:y1, x0:x1], maxCorners=cfg.max_points, qualityLevel=cfg.quality,
+                                    minDistance=cfg.min_distance_px, blockSize=7)
+        if p is None:
+            return np.zeros((0, 1, 2), np.float32)
+        return p.astype(np.float32) + np.array([x0, y0], np.float32) + self.off
+
+
+def _in_patch(pts: np.ndarray, center_xy: tuple[float, float], size_px: int) -> np.ndarray:
+    half = size_px / 2.0
+    d = np.abs(pts.reshape(-1, 2) - np.array(center_xy, dtype=np.float32))
+    return (d[:, 0] <= half) & (d[:, 1] <= half)
 
 
 def _fit(src: np.ndarray, dst: np.ndarray, model: str, ransac_px: float) -> tuple[np.ndarray | None, np.ndarray]:
@@ -228,6 +301,48 @@ def _scale_rotation(M: np.ndarray) -> tuple[float, float]:
     return scale, rot
 
 
+def _step(a: _Patch, b: _Patch, p0: np.ndarray | None, prev_xy: tuple[float, float], cfg: "TrackerConfig") -> tuple[TrackStep, np.ndarray | None]:
+    """Track the corners ``p0`` (full-frame pixels in ``a``'s frame) into ``b``'s frame and fit the patch's motion.
+
+    Returns the step and the inlying corners' new positions (None when lost).
+    """
+    if p0 is None:
+        return TrackStep.lost("fixation point at the image border"), None
+    if len(p0) < cfg.min_inliers:
+        return TrackStep.lost(f"too little texture to track ({len(p0)} corners < {cfg.min_inliers})", n_points=len(p0)), None
+    h, w = b.full_shape
+    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
+    lk = dict(winSize=(cfg.lk_win_px, cfg.lk_win_px), maxLevel=cfg.lk_levels, criteria=crit, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+    pa = np.ascontiguousarray(p0 - a.off)  # in each crop's own pixels; the crops may lie at different offsets
+    guess = np.ascontiguousarray(p0 - b.off)
+    p1, st1, _ = cv2.calcOpticalFlowPyrLK(a.img, b.img, pa, guess, **lk)
+    if p1 is None:
+        return TrackStep.lost("optical flow failed"), None
+    p0r, st2, _ = cv2.calcOpticalFlowPyrLK(b.img, a.img, p1, pa.copy(), **lk)
+    fb = np.linalg.norm((p0r - pa).reshape(-1, 2), axis=1)
+    ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < cfg.fb_max_px)
+    p1 = p1 + b.off
+    inside = (p1[:, 0, 0] >= 0) & (p1[:, 0, 0] <= w - 1) & (p1[:, 0, 1] >= 0) & (p1[:, 0, 1] <= h - 1)
+    ok &= inside
+    n_ok = int(ok.sum())
+    if n_ok < cfg.min_inliers:
+        return TrackStep.lost(f"too few corners followed ({n_ok} < {cfg.min_inliers})", n_points=n_ok), None
+    src, dst = p0[ok].reshape(-1, 2), p1[ok].reshape(-1, 2)
+    A, inl = _fit(src, dst, cfg.model, cfg.ransac_px)
+    n_in = int(inl.sum())
+    if A is None or n_in < cfg.min_inliers:
+        return TrackStep.lost(f"no consistent motion of the patch ({n_in} inliers < {cfg.min_inliers})", n_ok, n_in), None
+    if n_in < cfg.min_inlier_fraction * n_ok:
+        return TrackStep.lost(f"patch motion is inconsistent ({n_in} of {n_ok} corners agree)", n_ok, n_in), None
+    scale, rot = _scale_rotation(_local_linear(A, prev_xy))
+    if not math.isfinite(scale) or abs(math.log(scale)) > cfg.max_log_scale_step:
+        return TrackStep.lost(f"implausible scale change {scale:.3g} in one frame", n_ok, n_in), None
+    xy = _apply_fit(A, prev_xy)
+    if not (0 <= xy[0] <= w - 1 and 0 <= xy[1] <= h - 1):
+        return TrackStep.lost("fixation point left the image", n_ok, n_in), None
+    return TrackStep(xy=xy, valid=True, scale=scale, rotation_rad=rot, n_points=n_ok, n_inliers=n_in), dst[inl].reshape(-1, 1, 2)
+
+
 def track_fixation(
     prev_gray: np.ndarray, gray: np.ndarray, prev_xy: tuple[float, float], config: TrackerConfig | None = None
 ) -> TrackStep:
@@ -235,14 +350,16 @@ def track_fixation(
 
     Corners in the ``patch_px`` square around the point are tracked by
     pyramidal Lucas-Kanade forwards and backwards; those whose round trip
-    misses by more than ``fb_max_px`` are dropped; an affine (or similarity)
-    map is fitted by RANSAC, and its value at ``prev_xy`` is the new position.
-    Both frames are brightness-normalised on the region around the point.
+    misses by more than ``fb_max_px`` are dropped; a homography (or affine,
+    or similarity) map is fitted by RANSAC, and its value at ``prev_xy`` is
+    the new position.  Both frames are brightness-normalised on the region
+    around the point, and the work is done in a crop of ``patch_px + 2
+    search_px`` around it.
 
     Parameters
     ----------
-    prev_gray, gray : ndarray (H, W) float
-        Consecutive grey frames (any scale; only contrast matters).
+    prev_gray, gray : ndarray (H, W)
+        Consecutive grey frames (8-bit, 16-bit or float, any scale; only contrast matters).
     prev_xy : (float, float)
         Fixation point in ``prev_gray``, pixels.
     config : TrackerConfig, optional
@@ -253,53 +370,8 @@ def track_fixation(
         ``valid=False`` with a reason when the point is lost.
     """
     cfg = config or TrackerConfig()
-    h, w = gray.shape
-    # work in a crop around the point: the patch plus the largest motion followed
-    r = cfg.patch_px // 2 + cfg.search_px
-    cx, cy = int(round(prev_xy[0])), int(round(prev_xy[1]))
-    x0, y0 = max(0, cx - r), max(0, cy - r)
-    crop = (slice(y0, min(h, cy + r + 1)), slice(x0, min(w, cx + r + 1)))
-    local_xy = (prev_xy[0] - x0, prev_xy[1] - y0)
-    off = np.array([x0, y0], dtype=np.float32)
-    norm_size = 2 * cfg.patch_px
-    a = normalise_brightness(prev_gray[crop], local_xy, norm_size)
-    b = normalise_brightness(gray[crop], local_xy, norm_size)
-    mask = _patch_mask(a.shape, local_xy, cfg.patch_px)
-    if mask is None:
-        return TrackStep.lost("fixation point at the image border")
-    p0 = cv2.goodFeaturesToTrack(a, maxCorners=cfg.max_points, qualityLevel=cfg.quality, minDistance=cfg.min_distance_px, mask=mask, blockSize=7)
-    if p0 is None or len(p0) < cfg.min_inliers:
-        n = 0 if p0 is None else len(p0)
-        return TrackStep.lost(f"too little texture to track ({n} corners < {cfg.min_inliers})", n_points=n)
-    p0 = p0.astype(np.float32)  # crop coordinates until the fit
-    crit = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01)
-    lk = dict(winSize=(cfg.lk_win_px, cfg.lk_win_px), maxLevel=cfg.lk_levels, criteria=crit)
-    p1, st1, _ = cv2.calcOpticalFlowPyrLK(a, b, p0, None, **lk)
-    if p1 is None:
-        return TrackStep.lost("optical flow failed")
-    p0r, st2, _ = cv2.calcOpticalFlowPyrLK(b, a, p1, None, **lk)
-    fb = np.linalg.norm((p0r - p0).reshape(-1, 2), axis=1)
-    ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < cfg.fb_max_px)
-    p0, p1 = p0 + off, p1 + off
-    inside = (p1[:, 0, 0] >= 0) & (p1[:, 0, 0] <= w - 1) & (p1[:, 0, 1] >= 0) & (p1[:, 0, 1] <= h - 1)
-    ok &= inside
-    n_ok = int(ok.sum())
-    if n_ok < cfg.min_inliers:
-        return TrackStep.lost(f"too few corners followed ({n_ok} < {cfg.min_inliers})", n_points=n_ok)
-    src, dst = p0[ok].reshape(-1, 2), p1[ok].reshape(-1, 2)
-    A, inl = _fit(src, dst, cfg.model, cfg.ransac_px)
-    n_in = int(inl.sum())
-    if A is None or n_in < cfg.min_inliers:
-        return TrackStep.lost(f"no consistent motion of the patch ({n_in} inliers < {cfg.min_inliers})", n_ok, n_in)
-    if n_in < cfg.min_inlier_fraction * n_ok:
-        return TrackStep.lost(f"patch motion is inconsistent ({n_in} of {n_ok} corners agree)", n_ok, n_in)
-    scale, rot = _scale_rotation(_local_linear(A, prev_xy))
-    if not math.isfinite(scale) or abs(math.log(scale)) > cfg.max_log_scale_step:
-        return TrackStep.lost(f"implausible scale change {scale:.3g} in one frame", n_ok, n_in)
-    xy = _apply_fit(A, prev_xy)
-    if not (0 <= xy[0] <= w - 1 and 0 <= xy[1] <= h - 1):
-        return TrackStep.lost("fixation point left the image", n_ok, n_in)
-    return TrackStep(xy=xy, valid=True, scale=scale, rotation_rad=rot, n_points=n_ok, n_inliers=n_in)
+    a, b = _Patch(prev_gray, prev_xy, cfg), _Patch(gray, prev_xy, cfg)
+    return _step(a, b, a.corners(prev_xy, cfg), prev_xy, cfg)[0]
 
 
 def _orb_features(u8: np.ndarray, n: int, mask: np.ndarray | None = None) -> tuple[list, np.ndarray | None]:
@@ -307,8 +379,30 @@ def _orb_features(u8: np.ndarray, n: int, mask: np.ndarray | None = None) -> tup
     return orb.detectAndCompute(u8, mask)
 
 
+def frame_features(gray: np.ndarray, config: TrackerConfig | None = None) -> tuple[list, np.ndarray | None]:
+    """ORB features of a whole frame, for :func:`reacquire_fixation` (computed once per frame,
+    whatever the number of points being re-acquired in it)."""
+    cfg = config or TrackerConfig()
+    h, w = gray.shape
+    b = cv2.equalizeHist(normalise_brightness(gray, ((w - 1) / 2, (h - 1) / 2), max(h, w)))
+    return _orb_features(b, cfg.orb_features)
+
+
+def reference_features(ref_gray: np.ndarray, ref_xy: tuple[float, float], config: TrackerConfig | None = None) -> tuple[list, np.ndarray | None]:
+    """ORB features of the ``2 patch_px`` square around the point in the last frame it was tracked in."""
+    cfg = config or TrackerConfig()
+    a = cv2.equalizeHist(normalise_brightness(ref_gray, ref_xy, 2 * cfg.patch_px))
+    mask = _patch_mask(a.shape, ref_xy, 2 * cfg.patch_px)
+    return _orb_features(a, max(200, cfg.orb_features // 4), mask)
+
+
 def reacquire_fixation(
-    ref_gray: np.ndarray, ref_xy: tuple[float, float], gray: np.ndarray, config: TrackerConfig | None = None
+    ref_gray: np.ndarray | None,
+    ref_xy: tuple[float, float],
+    gray: np.ndarray,
+    config: TrackerConfig | None = None,
+    features: tuple[list, np.ndarray | None] | None = None,
+    ref_features: tuple[list, np.ndarray | None] | None = None,
 ) -> TrackStep:
     """Find the point ``ref_xy`` of ``ref_gray`` again anywhere in ``gray``.
 
@@ -317,15 +411,14 @@ def reacquire_fixation(
     whole new frame; a similarity fitted by RANSAC maps the point.  ORB is
     invariant to rotation and, through its pyramid, to scale, so the point is
     found again after the camera has moved on while it was lost.
+
+    ``features`` (:func:`frame_features` of ``gray``) and ``ref_features``
+    (:func:`reference_features`) may be passed when already computed.
     """
     cfg = config or TrackerConfig()
     h, w = gray.shape
-    a = normalise_brightness(ref_gray, ref_xy, 2 * cfg.patch_px)
-    b = cv2.equalizeHist(normalise_brightness(gray, ((w - 1) / 2, (h - 1) / 2), max(h, w)))
-    a = cv2.equalizeHist(a)
-    mask = _patch_mask(a.shape, ref_xy, 2 * cfg.patch_px)
-    ka, da = _orb_features(a, max(200, cfg.orb_features // 4), mask)
-    kb, db = _orb_features(b, cfg.orb_features)
+    ka, da = ref_features if ref_features is not None else reference_features(ref_gray, ref_xy, cfg)
+    kb, db = features if features is not None else frame_features(gray, cfg)
     if da is None or db is None or len(ka) < cfg.reacquire_min_inliers or len(kb) < cfg.reacquire_min_inliers:
         return TrackStep.lost("fixation lost: no features to re-acquire it")
     matches = cv2.BFMatcher(cv2.NORM_HAMMING).knnMatch(da, db, k=2)
@@ -345,25 +438,90 @@ def reacquire_fixation(
     return TrackStep(xy=xy, valid=True, scale=scale, rotation_rad=rot, n_points=len(good), n_inliers=n_in)
 
 
-def choose_fixation(gray: np.ndarray, window_px: int, search_frac: float = 0.25, camera: Camera | None = None) -> tuple[float, float]:
-    """The most textured window near the image centre (``--fixation auto``).
+def texture_energy(gray: np.ndarray, window_px: int) -> np.ndarray:
+    """Mean squared Sobel gradient over the ``window_px`` square around every pixel, of the frame
+    normalised to zero mean and unit standard deviation (float32, the frame's shape)."""
+    g = gray.astype(np.float32)
+    mean, std = cv2.meanStdDev(g)
+    g = (g - np.float32(mean[0, 0])) / np.float32(max(float(std[0, 0]), 1e-6))
+    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
+    return cv2.boxFilter(gx * gx + gy * gy, -1, (window_px, window_px), normalize=True, borderType=cv2.BORDER_REFLECT)
 
-    The score of a candidate centre is the mean squared Sobel gradient over
-    the ``window_px`` square around it (after normalising the frame's
-    contrast), times ``1 - 0.5 (d / d_max)^2`` where ``d`` is the distance to
-    the principal point: texture wins, and the centre breaks ties.
-    Candidates lie within ``search_frac`` of the image size of the principal
-    point and keep the window inside the image.
+
+def fixation_candidates(
+    energy: np.ndarray,
+    window_px: int,
+    center_xy: tuple[float, float],
+    half_extent_xy: tuple[float, float],
+    count: int = 1,
+    min_spacing_px: float = 0.0,
+    accept: Callable[[tuple[float, float]], bool] | None = None,
+) -> list[tuple[float, float]]:
+    """The best-scoring window centres in a box around ``center_xy``, best first.
+
+    Candidates lie on a grid of step ``window_px / 8`` through ``center_xy``,
+    within ``half_extent_xy`` of it, with the window inside the image (and
+    ``accept(xy)`` true when given).  A candidate's score is its
+    :func:`texture_energy` times ``1 - 0.5 min(d^2, 2) / 2``, with ``d`` the
+    distance to ``center_xy`` in units of the half extents: texture wins, and
+    the centre breaks ties (a flat frame gives the candidate nearest it).
+    Up to ``count`` are returned, each at least ``min_spacing_px`` from the
+    ones before it; an empty list when no candidate qualifies.
+    """
+    h, w = energy.shape
+    cx, cy = float(center_xy[0]), float(center_xy[1])
+    rx, ry = max(float(half_extent_xy[0]), 0.0), max(float(half_extent_xy[1]), 0.0)
+    half = window_px / 2.0
+    step = max(2, window_px // 8)
+    xs = cx + step * np.arange(-int(rx // step), int(rx // step) + 1)
+    ys = cy + step * np.arange(-int(ry // step), int(ry // step) + 1)
+    xs = xs[(xs >= half - 0.5) & (xs <= w - half - 0.5)]
+    ys = ys[(ys >= half - 0.5) & (ys <= h - half - 0.5)]
+    if xs.size == 0 or ys.size == 0:
+        return []
+    X, Y = np.meshgrid(xs, ys)
+    e = energy[np.clip(np.round(Y).astype(int), 0, h - 1), np.clip(np.round(X).astype(int), 0, w - 1)]
+    d2 = ((X - cx) / max(rx, 1.0)) ** 2 + ((Y - cy) / max(ry, 1.0)) ** 2
+    score = (e + 1e-6) * (1.0 - 0.5 * np.minimum(d2, 2.0) / 2.0)
+    out: list[tuple[float, float]] = []
+    for i in np.argsort(-score, axis=None, kind="stable"):
+        xy = (float(X.flat[i]), float(Y.flat[i]))
+        if any(math.dist(xy, q) < min_spacing_px for q in out):
+            continue
+        if accept is not None and not accept(xy):
+            continue
+        out.append(xy)
+        if len(out) >= count:
+            break
+    return out
+
+
+def choose_fixation(
+    gray: np.ndarray, window_px: int, search_frac: float = 0.25, camera: Camera | None = None, energy: np.ndarray | None = None
+) -> tuple[float, float]:
+    """The most textured window near the image centre.
+
+    The best of :func:`fixation_candidates` within ``search_frac`` of the
+    image size of the principal point: the score of a candidate centre is
+    the mean squared Sobel gradient over the ``window_px`` square around it
+    (after normalising the frame's contrast), times ``1 - 0.5 (d /
+    d_max)^2`` where ``d`` is the distance to the principal point: texture
+    wins, and the centre breaks ties.  Candidates keep the window inside the
+    image.  (``--fixation auto`` starts from several such candidates and
+    keeps the one looming most: :class:`looming.video.VideoLoomingEstimator`.)
 
     Parameters
     ----------
-    gray : ndarray (H, W) float
+    gray : ndarray (H, W)
     window_px : int
         Window side in pixels (<= the image size).
     search_frac : float
         Half-width of the search region as a fraction of the image size, in (0, 0.5].
     camera : Camera, optional
         Gives the principal point (the image centre otherwise).
+    energy : ndarray (H, W), optional
+        :func:`texture_energy` of ``gray`` when already computed.
 
     Returns
     -------
@@ -373,38 +531,21 @@ def choose_fixation(gray: np.ndarray, window_px: int, search_frac: float = 0.25,
     if window_px > min(h, w):
         raise LoomingError(f"window_px={window_px} does not fit in a {w} x {h} image")
     cx, cy = camera.principal_point if camera is not None else ((w - 1) / 2.0, (h - 1) / 2.0)
-    g = gray.astype(np.float32)
-    g = (g - g.mean()) / max(float(g.std()), 1e-6)
-    gx = cv2.Sobel(g, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(g, cv2.CV_32F, 0, 1, ksize=3)
-    energy = cv2.boxFilter(gx * gx + gy * gy, -1, (window_px, window_px), normalize=True, borderType=cv2.BORDER_REFLECT)
-    half = window_px / 2.0
-    rx, ry = search_frac * w, search_frac * h
-    step = max(2, window_px // 8)
-    # a grid through the principal point, inside the search region, keeping the window in the image
-    xs = cx + step * np.arange(-int(rx // step), int(rx // step) + 1)
-    ys = cy + step * np.arange(-int(ry // step), int(ry // step) + 1)
-    xs = xs[(xs >= half - 0.5) & (xs <= w - half - 0.5)]
-    ys = ys[(ys >= half - 0.5) & (ys <= h - half - 0.5)]
-    if xs.size == 0 or ys.size == 0:
-        return (float(cx), float(cy))
-    X, Y = np.meshgrid(xs, ys)
-    e = energy[np.clip(np.round(Y).astype(int), 0, h - 1), np.clip(np.round(X).astype(int), 0, w - 1)]
-    d2 = ((X - cx) / max(rx, 1.0)) ** 2 + ((Y - cy) / max(ry, 1.0)) ** 2
-    score = (e + 1e-6) * (1.0 - 0.5 * np.minimum(d2, 2.0) / 2.0)  # a flat frame: the candidate nearest the centre
-    i = int(np.argmax(score))
-    return (float(X.flat[i]), float(Y.flat[i]))
-
+    e = texture_energy(gray, window_px) if energy is None else energy
+    best = fixation_candidates(e, window_px, (cx, cy), (search_frac * w, search_frac * h))
+    return best[0] if best else (float(cx), float(cy))
 
 
 @dataclass
 class _TrackState:
-    prev_gray: np.ndarray | None = None
+    patch: _Patch | None = None  # the last frame's crop around the point, normalised
+    corners: np.ndarray | None = None  # corners followed into the last frame (full-frame pixels)
     xy: tuple[float, float] | None = None
     ref_gray: np.ndarray | None = None  # last frame in which the point was tracked
     ref_xy: tuple[float, float] | None = None
+    ref_features: Any = None  # ORB features around the point in ref_gray (computed at the loss)
     lost: bool = False
-    history: list = field(default_factory=list)
+    lost_frames: int = 0
 
 
 class FixationTracker:
@@ -422,6 +563,12 @@ class FixationTracker:
     starting point itself; afterwards the tracked point, or ``valid=False``
     with the reason while lost.  Each lost frame tries to re-acquire the point
     against the last frame in which it was tracked.
+
+    Each frame is brightness-normalised once, in a crop around the point,
+    and serves as the newer frame of one step and the older of the next; the
+    corners followed into a frame are followed on into the next one
+    (``reuse_corners``) and detected afresh when fewer than half of
+    ``max_points`` of them are left inside the patch.
     """
 
     def __init__(self, fixation_xy: tuple[float, float], config: TrackerConfig | None = None) -> None:
@@ -437,27 +584,52 @@ class FixationTracker:
         """Current position (None while lost or before the first frame)."""
         return None if self._s.lost else self._s.xy
 
-    def update(self, gray: np.ndarray) -> TrackStep:
+    @property
+    def lost_frames(self) -> int:
+        """Frames in a row in which the point has been lost (0 while tracked)."""
+        return self._s.lost_frames
+
+    def _keep(self, gray: np.ndarray, xy: tuple[float, float], patch: _Patch | None, corners: np.ndarray | None) -> None:
+        s, cfg = self._s, self.config
+        s.patch = patch if patch is not None else _Patch(gray, xy, cfg)
+        s.corners = None
+        if cfg.reuse_corners and corners is not None:
+            kept = corners[_in_patch(corners, xy, cfg.patch_px)]
+            s.corners = kept if len(kept) >= max(cfg.min_inliers, cfg.max_points // 2) else None
+        s.xy, s.ref_gray, s.ref_xy, s.ref_features = xy, gray, xy, None
+        s.lost, s.lost_frames = False, 0
+
+    def update(self, gray: np.ndarray, features: Callable[[], tuple[list, np.ndarray | None]] | None = None) -> TrackStep:
+        """Track into ``gray`` (the tracker keeps it: pass a frame it may hold on to).
+
+        ``features``, when given, returns :func:`frame_features` of ``gray``
+        (shared by every point re-acquired in the frame); it is called only
+        when the point is lost.
+        """
         s, cfg = self._s, self.config
         h, w = gray.shape
-        if s.prev_gray is None and s.ref_gray is None:
+        if s.patch is None and s.ref_gray is None:
             x, y = self.start_xy
             if not (0 <= x <= w - 1 and 0 <= y <= h - 1):
                 raise LoomingError(f"fixation point ({x:g}, {y:g}) lies outside the {w} x {h} image")
-            s.prev_gray, s.xy, s.ref_gray, s.ref_xy = gray, self.start_xy, gray, self.start_xy
+            self._keep(gray, self.start_xy, None, None)
             return TrackStep(xy=self.start_xy, valid=True, scale=1.0, rotation_rad=0.0)
         if not s.lost:
-            step = track_fixation(s.prev_gray, gray, s.xy, cfg)
-            if not step.valid:
-                s.lost = True
-                s.prev_gray = None
-                step = TrackStep.lost(f"fixation lost: {step.reason}", step.n_points, step.n_inliers)
-        else:
-            step = reacquire_fixation(s.ref_gray, s.ref_xy, gray, cfg) if cfg.reacquire else TrackStep.lost("fixation lost")
+            b = _Patch(gray, s.xy, cfg)
+            p0 = s.corners if s.corners is not None else s.patch.corners(s.xy, cfg)
+            step, followed = _step(s.patch, b, p0, s.xy, cfg)
             if step.valid:
-                s.lost = False
+                self._keep(gray, step.xy, b, followed)
+                return step
+            s.lost, s.patch, s.corners = True, None, None
+            s.lost_frames = 1
+            return TrackStep.lost(f"fixation lost: {step.reason}", step.n_points, step.n_inliers)
+        s.lost_frames += 1
+        if not cfg.reacquire:
+            return TrackStep.lost("fixation lost")
+        if s.ref_features is None:
+            s.ref_features = reference_features(s.ref_gray, s.ref_xy, cfg)
+        step = reacquire_fixation(s.ref_gray, s.ref_xy, gray, cfg, features() if features is not None else None, s.ref_features)
         if step.valid:
-            s.prev_gray, s.xy, s.ref_gray, s.ref_xy = gray, step.xy, gray, step.xy
+            self._keep(gray, step.xy, None, None)
         return step
-
-
