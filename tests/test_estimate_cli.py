@@ -61,12 +61,12 @@ def _one_error_line(code: int, err: str) -> str:
 def test_video_all_outputs(video, tmp_path, capsys):
     out = tmp_path / "out"
     code, stdout, err = _run(
-        [str(video), *ARGS, "--csv", str(out / "f.csv"), "--json-out", str(out / "f.json"),
+        [str(video), *ARGS, "--fixation", "80,80", "--csv", str(out / "f.csv"), "--json-out", str(out / "f.json"),
          "--overlay", str(out / "ov.mp4"), "--plot", str(out / "p.png")], capsys)
     assert code == 0, err
     assert err == ""  # focal length given: no warning, no progress bar off a terminal
     doc = json.loads((out / "f.json").read_text())
-    assert set(doc["frames"][0]) == {"index", "t_s", "looming_per_s", "ttc_s", "slant_deg", "fixation_xy", "valid", "reason"}
+    assert set(doc["frames"][0]) == {"index", "t_s", "looming_per_s", "ttc_s", "slant_deg", "fixation_xy", "valid", "reason", "segment", "warning"}
     assert {"frames", "valid_fraction", "median_looming_per_s"} <= set(doc["summary"])
     assert doc["summary"]["frames"] == 10 and doc["summary"]["complete"] is True
     assert doc["frames"][1]["t_s"] == pytest.approx(0.2)  # 5 frames per second from the container
@@ -110,7 +110,7 @@ def test_image_folder_kinds(kind, frames, tmp_path, capsys):
 
 def test_glob_and_natural_order(frames, tmp_path, capsys):
     folder = _write_folder(tmp_path / "g", frames[:10])
-    code, stdout, _ = _run([str(folder / "frame_*.png"), *ARGS, "--json"], capsys)
+    code, stdout, _ = _run([str(folder / "frame_*.png"), *ARGS, "--fixation", "80,80", "--json"], capsys)
     assert code == 0
     xs = [f["fixation_xy"][0] for f in json.loads(stdout)["frames"]]
     assert all(b < a + 0.5 for a, b in zip(xs, xs[1:]))  # frame_10 last: the point keeps moving left
@@ -153,7 +153,7 @@ def test_sizes_differ_keeps_frames_done(frames, tmp_path, capsys):
     imgs = list(frames[:3]) + [cv2.resize(frames[3], (96, 80))]
     folder = _write_folder(tmp_path / "sizes", imgs)
     c, j = tmp_path / "f.csv", tmp_path / "f.json"
-    code, _, err = _run([str(folder), *ARGS, "--csv", str(c), "--json-out", str(j)], capsys)
+    code, _, err = _run([str(folder), *ARGS, "--fps", "5", "--csv", str(c), "--json-out", str(j)], capsys)
     assert "is 96 x 80 but the first image is 192 x 160" in _one_error_line(code, err)
     assert len(list(csv.DictReader(c.open()))) == 3
     doc = json.loads(j.read_text())
@@ -174,8 +174,29 @@ def test_interrupt_leaves_complete_csv_and_json(frames, tmp_path, capsys, monkey
 
     monkeypatch.setattr(video_mod.ImageSequenceSource, "_read", staticmethod(read))
     c, j = tmp_path / "f.csv", tmp_path / "f.json"
-    code, _, err = _run([str(folder), *ARGS, "--csv", str(c), "--json-out", str(j)], capsys)
+    code, _, err = _run([str(folder), *ARGS, "--fps", "5", "--csv", str(c), "--json-out", str(j)], capsys)
     assert "interrupted after 4 frames" in _one_error_line(code, err)
     assert [r["index"] for r in csv.DictReader(c.open())] == ["0", "1", "2", "3"]
     doc = json.loads(j.read_text())
     assert len(doc["frames"]) == 4 and doc["summary"]["error"] == "interrupted"
+
+
+def test_window_fits_the_frame_and_says_the_largest_that_does(video, capsys):
+    code, stdout, err = _run([str(video), "--focal-px", "240", "--method", "paper", "--no-progress", "--json", "--max-frames", "2"], capsys)
+    assert code == 0 and json.loads(stdout)["summary"]["window_px"] == 64  # a third of 160, at least 64
+    code, _, err = _run([str(video), *ARGS, "--window-px", "400"], capsys)
+    assert _one_error_line(code, err) == "error: --window-px 400 does not fit in a 192 x 160 frame; the largest that fits is 160"
+    # with the principal point off the centre the largest square around it is smaller
+    code, _, err = _run([str(video), *ARGS, "--window-px", "150", "--principal-point", "60,80"], capsys)
+    assert "the largest that fits is 121" in _one_error_line(code, err)
+
+
+def test_image_folder_without_fps_counts_frames(frames, tmp_path, capsys):
+    folder = _write_folder(tmp_path / "nofps", frames[:4])
+    code, stdout, err = _run([str(folder), *ARGS, "--fixation", "80,80", "--json"], capsys)
+    assert code == 0
+    assert err.startswith("warning: an image sequence states no frame rate") and err.count("\n") == 1
+    doc = json.loads(stdout)
+    assert doc["summary"]["time_unit"] == "frame" and [f["t_s"] for f in doc["frames"]] == [0.0, 1.0, 2.0, 3.0]
+    code, stdout, _ = _run([str(folder), *ARGS, "--fixation", "80,80"], capsys)
+    assert "/frame" in stdout or "not approaching" in stdout

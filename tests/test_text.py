@@ -54,3 +54,15 @@ def test_simulator_video_text_fits_320x240():
     # the window (right edge at x = 314) and its label, the status line: none reaches the last 2 columns
     assert out[:, -2:].max() == 0
     assert out[:30].max() > 0  # the status line is drawn
+
+
+def test_overlay_text_is_wrapped_not_cut_off():
+    from looming import LoomingEstimate
+    from looming.video import draw_overlay
+
+    bgr = np.zeros((160, 192, 3), np.uint8)
+    est = LoomingEstimate.invalid(1.0, REASON, extras={"fixation_xy": None, "segment": 2})
+    out = draw_overlay(bgr, est, None)
+    assert out[:, -2:].max() == 0  # the panel's text stops short of the right edge
+    rows = np.flatnonzero(out.max(axis=(1, 2)) > 0)
+    assert rows.max() > 60  # the reason took several lines (wrapped), not one cut line

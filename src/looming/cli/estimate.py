@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from pathlib import Path
 from typing import Any, Optional
 
@@ -17,9 +18,23 @@ import typer
 from ..core.results import LoomingError
 from .common import check_methods, progress_bar
 
-__all__ = ["register", "parse_fixation", "camera_for"]
+__all__ = ["register", "parse_fixation", "parse_xy", "parse_grid", "camera_for"]
 
 DEFAULT_HFOV_DEG = 60.0
+
+
+def parse_xy(text: str, option: str) -> tuple[float, float]:
+    """``"X,Y"`` -> ``(x, y)``, finite; LoomingError naming ``option`` otherwise."""
+    parts = [p.strip() for p in text.strip().split(",")]
+    try:
+        if len(parts) != 2:
+            raise ValueError
+        x, y = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise LoomingError(f"{option} must be X,Y in pixels, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise LoomingError(f"{option} must be finite, got {text!r}")
+    return (x, y)
 
 
 def parse_fixation(text: str) -> str | tuple[float, float]:
@@ -27,65 +42,117 @@ def parse_fixation(text: str) -> str | tuple[float, float]:
     t = text.strip().lower()
     if t == "auto":
         return "auto"
-    parts = [p.strip() for p in t.split(",")]
+    try:
+        return parse_xy(t, "--fixation")
+    except LoomingError as exc:
+        if "finite" in str(exc):
+            raise
+        raise LoomingError(f"--fixation must be 'auto' or X,Y in pixels, got {text!r}") from None
+
+
+def parse_grid(text: str) -> tuple[int, int]:
+    """``"RxC"`` (rows x columns, e.g. ``3x4``) -> ``(rows, cols)``."""
+    parts = text.strip().lower().replace("*", "x").split("x")
     try:
         if len(parts) != 2:
             raise ValueError
-        x, y = float(parts[0]), float(parts[1])
+        r, c = int(parts[0]), int(parts[1])
     except ValueError:
-        raise LoomingError(f"--fixation must be 'auto' or X,Y in pixels, got {text!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise LoomingError(f"--fixation must be finite, got {text!r}")
-    return (x, y)
+        raise LoomingError(f"--grid must be ROWSxCOLS, e.g. 3x4, got {text!r}") from None
+    if not (1 <= r <= 64 and 1 <= c <= 64):
+        raise LoomingError(f"--grid must have 1 to 64 rows and columns, got {text!r}")
+    return (r, c)
 
 
-def camera_for(width: int, height: int, focal_px: float | None, hfov_deg: float | None) -> tuple[Any, str | None]:
-    """The camera of a ``width x height`` source, and a warning when its focal length is a guess."""
+def camera_for(
+    width: int, height: int, focal_px: float | None, hfov_deg: float | None,
+    calibration: Path | None = None, principal_point: tuple[float, float] | None = None,
+) -> tuple[Any, str | None]:
+    """The camera of a ``width x height`` source (a Camera, or a CameraCalibration with
+    ``--calibration``), and a warning when its focal length is a guess."""
     from ..core.geometry import Camera
+    from ..video.calibration import CameraCalibration, load_calibration
 
     if focal_px is not None and hfov_deg is not None:
         raise LoomingError("give --focal-px or --hfov-deg, not both")
+    if calibration is not None and (focal_px is not None or hfov_deg is not None):
+        raise LoomingError("give --calibration or --focal-px/--hfov-deg, not both")
+    if principal_point is not None:
+        px, py = principal_point
+        if not (-0.5 <= px <= width - 0.5 and -0.5 <= py <= height - 0.5):
+            raise LoomingError(f"--principal-point ({px:g}, {py:g}) lies outside the {width} x {height} image")
+    warning = None
+    if calibration is not None:
+        cal = load_calibration(calibration).for_size(width, height)
+        if principal_point is not None:
+            cal = cal.with_principal_point(*principal_point)
+        return cal, None
     if focal_px is not None:
         if not math.isfinite(focal_px) or focal_px <= 0:
             raise LoomingError(f"--focal-px must be positive, got {focal_px:g}")
-        return Camera(width, height, float(focal_px)), None
-    if hfov_deg is not None:
+        cam = Camera(width, height, float(focal_px))
+    elif hfov_deg is not None:
         if not math.isfinite(hfov_deg) or not 0 < hfov_deg < 180:
             raise LoomingError(f"--hfov-deg must be in (0, 180), got {hfov_deg:g}")
-        return Camera.from_hfov(width, height, hfov_deg), None
-    cam = Camera.from_hfov(width, height, DEFAULT_HFOV_DEG)
-    return cam, (
-        f"warning: no --focal-px or --hfov-deg given; assuming a {DEFAULT_HFOV_DEG:g} degree horizontal "
-        f"field of view (focal {cam.focal_px:.0f} px); the virtual fixation is only as good as this guess"
-    )
+        cam = Camera.from_hfov(width, height, hfov_deg)
+    else:
+        cam = Camera.from_hfov(width, height, DEFAULT_HFOV_DEG)
+        warning = (
+            f"warning: no --focal-px or --hfov-deg (or --calibration) given; assuming a {DEFAULT_HFOV_DEG:g} degree horizontal "
+            f"field of view (focal {cam.focal_px:.0f} px); the virtual fixation is only as good as this guess"
+        )
+    if principal_point is not None:
+        cam = Camera(width, height, cam.focal_px, principal_point[0], principal_point[1])
+    return (cam if principal_point is None else CameraCalibration.from_camera(cam)), warning
+
+
+def _window_error(exc: LoomingError, window_px: int | None) -> LoomingError:
+    """The estimator's 'does not fit' as the option's one line."""
+    msg = str(exc)
+    if window_px is not None and "does not fit" in msg and "largest that fits is" in msg:
+        size = msg.split(" in a ", 1)[1].split(" image", 1)[0]
+        largest = msg.rsplit("largest that fits is ", 1)[1].rstrip(")")
+        return LoomingError(f"--window-px {window_px} does not fit in a {size} frame; the largest that fits is {largest}")
+    return exc
 
 
 def estimate(
     source: str = typer.Argument(..., help="video file, folder or glob of images (sorted by name), or camera index"),
-    fixation: str = typer.Option("auto", "--fixation", help="X,Y pixels in the first frame, or auto (most textured window near the centre)"),
+    fixation: str = typer.Option("auto", "--fixation", help="X,Y pixels in the first frame, or auto (of the textured windows near the centre, the one looming most over the first quarter second)"),
     focal_px: Optional[float] = typer.Option(None, "--focal-px", help="focal length in pixels"),
     hfov_deg: Optional[float] = typer.Option(None, "--hfov-deg", help="horizontal field of view in degrees (instead of --focal-px)"),
-    fps: Optional[float] = typer.Option(None, "--fps", help="frame rate of an image folder (default 1), or override a video's"),
+    calibration: Optional[Path] = typer.Option(None, "--calibration", help="camera calibration: OpenCV FileStorage YAML/XML/JSON or ROS camera_info YAML (matrix and distortion)"),
+    principal_point: Optional[str] = typer.Option(None, "--principal-point", help="X,Y principal point in pixels (default: the image centre, or the calibration's)"),
+    fps: Optional[float] = typer.Option(None, "--fps", help="frame rate of an image folder (without it times count frames), or override a video's"),
     method: Optional[str] = typer.Option(None, "--method", help="looming method, with options as name:key=value (default: robust)"),
-    window_px: int = typer.Option(200, "--window-px", help="side of the measuring window in pixels"),
+    window_px: Optional[int] = typer.Option(None, "--window-px", help="side of the measuring window in pixels (default: a third of the shorter side, 64 to 200)"),
     virtual: bool = typer.Option(True, "--virtual-fixation/--no-virtual-fixation", help="rotate the view so the tracked point is on the optical axis"),
+    refixate: bool = typer.Option(True, "--refixate/--no-refixate", help="pick a new point when one is lost for good or its window leaves the image"),
+    points: int = typer.Option(0, "--points", help="also track N textured points spread over the view (a looming map)"),
+    grid: Optional[str] = typer.Option(None, "--grid", help="also track one point per cell of a ROWSxCOLS grid (a looming map), e.g. 3x4"),
+    warn_ttc: Optional[float] = typer.Option(None, "--warn-ttc", help="warn when a point's time to contact stays under this (seconds; frames without --fps)"),
+    warn_frames: int = typer.Option(3, "--warn-frames", help="... for this many valid frames"),
+    truth: Optional[Path] = typer.Option(None, "--truth", help="truth.json of the sequence (../shared/data/real format): drawn in the plot, compared in the summary"),
     csv_path: Optional[Path] = typer.Option(None, "--csv", help="write one row per frame (flushed as it goes)"),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON on stdout"),
+    jsonl: bool = typer.Option(False, "--jsonl", help="print one JSON object per frame on stdout, flushed (the summary line goes to stderr)"),
     json_out: Optional[Path] = typer.Option(None, "--json-out", help="write the JSON result to this file (atomically)"),
-    overlay: Optional[Path] = typer.Option(None, "--overlay", help="write an MP4 with window, fixation, looming and time to contact drawn"),
+    overlay: Optional[Path] = typer.Option(None, "--overlay", help="write an MP4 with the windows coloured by time to contact, looming and warnings drawn"),
     plot: Optional[Path] = typer.Option(None, "--plot", help="write a PNG of looming and time to contact against time"),
     max_frames: Optional[int] = typer.Option(None, "--max-frames", help="stop after this many frames"),
     progress: Optional[bool] = typer.Option(None, "--progress/--no-progress", help="progress bar on stderr (default: on a terminal)"),
 ) -> None:
-    """Looming (1/time to contact) of a surface point tracked through a video, image folder or camera."""
+    """Looming (1/time to contact) of surface points tracked through a video, image folder or camera."""
     import itertools
 
     from ..core.io import writable_path
     from ..core.methods import DEFAULT_METHOD
     from ..video import (
         CsvFrameWriter,
+        JsonlWriter,
         OverlayWriter,
         VideoLoomingEstimator,
+        load_truth,
         open_source,
         process_stream,
         result_document,
@@ -93,23 +160,45 @@ def estimate(
         write_result_json,
     )
     from ..video.plots import write_plot
+    from ..video.truth import compare_with_truth
 
     if max_frames is not None and max_frames < 1:
         raise LoomingError(f"--max-frames must be >= 1, got {max_frames}")
+    if as_json and jsonl:
+        raise LoomingError("give --json or --jsonl, not both (both write to stdout)")
+    if points < 0:
+        raise LoomingError(f"--points must be >= 0, got {points}")
+    if points and grid is not None:
+        raise LoomingError("give --points or --grid, not both")
+    if warn_ttc is not None and not (math.isfinite(warn_ttc) and warn_ttc > 0):
+        raise LoomingError(f"--warn-ttc must be a positive number of seconds, got {warn_ttc:g}")
+    if warn_frames < 1:
+        raise LoomingError(f"--warn-frames must be >= 1, got {warn_frames}")
     fix = parse_fixation(fixation)
+    pp = parse_xy(principal_point, "--principal-point") if principal_point is not None else None
+    grid_rc = parse_grid(grid) if grid is not None else None
     for path, what in ((json_out, "JSON"), (plot, "plot")):
         if path is not None:
             writable_path(path, what)  # fail now, not after the whole video
+    truth_seq = load_truth(truth) if truth is not None else None
     method = check_methods([method or DEFAULT_METHOD])[0]
     src = open_source(source, fps=fps)
+    time_unit = getattr(src, "time_unit", "s")
     try:
-        cam, warning = camera_for(src.width, src.height, focal_px, hfov_deg)
-        est = VideoLoomingEstimator(cam, window_px, method, fixation=fix, virtual_fixation=virtual)
-        if warning:
-            typer.echo(warning, err=True)
-        csv_w = CsvFrameWriter(csv_path) if csv_path is not None else None
+        cam, warning = camera_for(src.width, src.height, focal_px, hfov_deg, calibration, pp)
         try:
-            ov = OverlayWriter(overlay, src.fps or 30.0, cam.width, cam.height) if overlay is not None else None
+            est = VideoLoomingEstimator(cam, window_px, method, fixation=fix, virtual_fixation=virtual, points=points, grid=grid_rc,
+                                        refixate=refixate, warn_ttc_s=warn_ttc, warn_frames=warn_frames)
+        except LoomingError as exc:
+            raise _window_error(exc, window_px) from None
+        for w in (warning, "warning: an image sequence states no frame rate and no --fps was given: times count frames "
+                           "(looming per frame, time to contact in frames)" if time_unit == "frame" else None):
+            if w:
+                typer.echo(w, err=True)
+        n_map = grid_rc[0] * grid_rc[1] if grid_rc else points
+        csv_w = CsvFrameWriter(csv_path, n_map) if csv_path is not None else None
+        try:
+            ov = OverlayWriter(overlay, src.fps or 30.0, src.width, src.height) if overlay is not None else None
         except BaseException:
             if csv_w is not None:
                 csv_w.close()
@@ -117,10 +206,18 @@ def estimate(
     except BaseException:
         src.close()
         raise
-    meta = {
-        "source": src.description, "method": est.method_name, "focal_px": cam.focal_px, "window_px": window_px,
-        "virtual_fixation": virtual, "fixation": fix if fix == "auto" else list(fix),
+    cal = est.calibration
+    meta: dict[str, Any] = {
+        "source": src.description, "method": est.method_name, "focal_px": est.camera.focal_px, "window_px": est.window_px,
+        "virtual_fixation": virtual, "fixation": fix if fix == "auto" else list(fix), "time_unit": time_unit,
+        "principal_point": [round(v, 3) for v in est.camera.principal_point], "refixate": refixate,
     }
+    if calibration is not None:
+        meta["calibration"] = cal.to_dict()
+    if n_map:
+        meta["map"] = {"grid": list(grid_rc)} if grid_rc else {"points": points}
+    if warn_ttc is not None:
+        meta["warn_ttc"] = {"ttc": warn_ttc, "frames": warn_frames, "unit": time_unit}
     total = len(src) if hasattr(src, "__len__") and len(src) else None
     if max_frames is not None and total is not None:
         total = min(total, max_frames)
@@ -138,18 +235,22 @@ def estimate(
         if bar is not None:
             bar.stop()
         done = {**meta, "complete": error is None}
+        if truth_seq is not None:
+            done["truth"] = compare_with_truth(records, truth_seq, est.window_px, time_unit)
         if error is not None:
             done["error"] = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
         if json_out is not None:
             write_result_json(json_out, records, done)
         if plot is not None and records:
-            write_plot(plot, records, title=f"{Path(str(source)).name} ({est.method_name})")
+            write_plot(plot, records, title=f"{Path(str(source)).name} ({est.method_name})", truth=truth_seq,
+                       time_unit=time_unit, warn_ttc_s=warn_ttc)
         if as_json:
             typer.echo(json.dumps(result_document(records, done), indent=2))
 
     frames = src if max_frames is None else itertools.islice(src, max_frames)
+    sinks = [JsonlWriter(sys.stdout)] if jsonl else []
     try:
-        records = process_stream(frames, est, csv_w, ov, on_frame=on_frame, finish=finish)
+        records = process_stream(frames, est, csv_w, ov, on_frame=on_frame, finish=finish, sinks=sinks, time_unit=time_unit)
     except KeyboardInterrupt:
         # one line and a non-zero exit (typer would turn the interrupt into a *returned* 130)
         saved = ", ".join(str(p) for p in (csv_path, json_out) if p is not None)
@@ -157,10 +258,31 @@ def estimate(
     finally:
         src.close()
     if not as_json:
-        s = summarize_records(records)
-        med = s["median_looming_per_s"]
-        med_txt = f"median looming {med:.4f} /s (time to contact {1 / med:.1f} s)" if med and med > 0 else "no positive median looming"
-        typer.echo(f"{s['frames']} frames, {100 * s['valid_fraction']:.0f}% valid, {med_txt} [{est.method_name}]")
+        typer.echo(_summary_line(summarize_records(records), est.method_name, time_unit), err=jsonl)
+
+
+def _summary_line(s: dict[str, Any], method: str, time_unit: str) -> str:
+    """One line: frames, validity, the approaching frames' median looming and the least time to contact, warnings."""
+    per, unit = ("/s", "s") if time_unit == "s" else ("/frame", "frames")
+    txt = f"{s['frames']} frames, {100 * s['valid_fraction']:.0f}% valid"
+    med = s["median_approach_looming_per_s"]
+    if med is not None:
+        txt += (f"; approaching in {s['approaching_frames']}: median looming {med:.4f} {per} "
+                f"(time to contact {1 / med:.1f} {unit})")
+        if s["min_ttc_s"] is not None:
+            txt += f", least time to contact {s['min_ttc_s']:.1f} {unit} at {_at(s['min_ttc_t_s'], time_unit)}"
+    else:
+        txt += "; not approaching"
+    if s["segments"] > 1:
+        txt += f"; {s['segments']} fixation segments"
+    if s["warnings"]:
+        w = s["warnings"][0]
+        txt += f"; {len(s['warnings'])} warning{'s' if len(s['warnings']) > 1 else ''}, the first at {_at(w['t_s'], time_unit)} (point {w['point']})"
+    return txt + f" [{method}]"
+
+
+def _at(t: float, time_unit: str) -> str:
+    return f"{t:.2f} s" if time_unit == "s" else f"frame {t:.0f}"
 
 
 def register(app: typer.Typer) -> None:

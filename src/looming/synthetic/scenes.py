@@ -380,11 +380,15 @@ class TwoPlaneScene:
     at ``far_mm`` behind it: the near one fills the image columns left of
     the principal point and the far one those right of it (the edge of the
     near half-plane stays on the centre column as the camera moves along the
-    axis).  On a fronto-parallel plane every point has the same looming,
-    ``v / (Z - v t)`` (``-d ln R/dt`` with ``R`` proportional to depth), so
-    every window on one side has the truth of its plane.  ``far_contrast``
-    scales the far plane's contrast about mid-grey (above 1: the far plane
-    is the more textured, so a rule by texture alone picks it).
+    axis).  A fixed surface point at depth ``Z = Z0 - v t`` seen at the angle
+    ``theta`` from the axis has range ``R = Z / cos(theta)`` and looming
+    ``-d ln R/dt = v Z / R^2 = v cos^2(theta) / Z`` (:meth:`looming_at_pixel`):
+    ``v / Z`` on the axis (``near_looming_per_s``, ``far_looming_per_s``),
+    7 % less 15 degrees off it.  Every point of the near plane looms more
+    than every point of the far one when ``cos^2`` of the widest angle
+    exceeds ``Z_near / Z_far``.  ``near_contrast`` and ``far_contrast``
+    scale each plane's contrast about mid-grey (a less contrasted near plane:
+    the far one is the more textured, and a rule by texture alone picks it).
     """
 
     near_texture: str | Texture = "gravel"
@@ -394,6 +398,7 @@ class TwoPlaneScene:
     step_mm: float = 10.0
     n_frames: int = 21
     frame_period_s: float = 0.1
+    near_contrast: float = 1.0
     far_contrast: float = 1.0
     camera: Camera = Camera(320, 240, 300.0)
     supersample: int = 2
@@ -408,8 +413,18 @@ class TwoPlaneScene:
         return self.step_mm / self.frame_period_s
 
     def looming_at(self, t_s: float, near: bool) -> float:
+        """Looming on the optical axis, ``v / Z``, of the near or the far plane at ``t_s``."""
         z = (self.near_mm if near else self.far_mm) - self.speed_mm_per_s * t_s
         return self.speed_mm_per_s / z
+
+    def is_near(self, xy: tuple[float, float]) -> bool:
+        """Whether pixel ``xy`` sees the near plane (left of the principal point)."""
+        return float(xy[0]) < math.floor(self.camera.cx) + 0.5
+
+    def looming_at_pixel(self, t_s: float, xy: tuple[float, float]) -> float:
+        """The true looming at ``t_s`` of the surface point seen at pixel ``xy``: ``v cos^2(theta) / Z``."""
+        c = float(self.camera.ray_cam(xy)[2])
+        return self.looming_at(t_s, self.is_near(xy)) * c * c
 
     def frames(self) -> Iterator[TwoPlaneFrame]:
         cam = self.camera
@@ -421,6 +436,8 @@ class TwoPlaneScene:
             pose = CameraPose(np.eye(3), c)
             near = render_plane(cam, texs[0], plane_from_slant_tilt(self.near_mm), pose, self.supersample, roi=(0, 0, split, cam.height))
             far = render_plane(cam, texs[1], plane_from_slant_tilt(self.far_mm), pose, self.supersample, roi=(split, 0, cam.width, cam.height))
+            if self.near_contrast != 1.0:
+                near = np.clip(0.5 + self.near_contrast * (near - 0.5), 0.0, 1.0).astype(np.float32)
             if self.far_contrast != 1.0:
                 far = np.clip(0.5 + self.far_contrast * (far - 0.5), 0.0, 1.0).astype(np.float32)
             img = np.concatenate([near[:, :split], far[:, split:]], axis=1)

@@ -3,17 +3,24 @@
 * :mod:`.sources`: video files, image folders or globs, cameras (:func:`open_source`);
 * :mod:`.tracking`: following a surface point, re-acquiring it after a loss;
 * :mod:`.virtual`: the ``K R K^-1`` rotation that fixates it in software;
+* :mod:`.calibration`: OpenCV and ROS calibration files, lens distortion;
+* :mod:`.context`, :mod:`.points`: one frame shared by every point; one
+  tracked, measured and re-fixated point; time-to-contact alarms;
 * :mod:`.estimator`: :class:`VideoLoomingEstimator`, the three strung together
-  around any looming method;
+  around any looming method, for one point or a looming map;
+* :mod:`.truth`: measured ground truth of real sequences (``truth.json``);
 * :mod:`.records`, :mod:`.writers`, :mod:`.plots`, :mod:`.pipeline`: what
   ``looming estimate`` writes, and the loop that writes it frame by frame.
 
 Nothing here imports the command line; matplotlib only when a plot is drawn.
 """
 
-from .estimator import VideoLoomingEstimator
+from .calibration import CameraCalibration, load_calibration
+from .context import FrameContext
+from .estimator import TtcWarning, VideoFrameResult, VideoLoomingEstimator
 from .pipeline import process_stream, window_quad
-from .records import CSV_FIELDS, frame_record, result_document, summarize_records
+from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_window_px
+from .records import CSV_FIELDS, csv_fields, frame_record, result_document, summarize_records, warning_events
 from .sources import (
     IMAGE_SUFFIXES,
     CameraSource,
@@ -27,31 +34,54 @@ from .tracking import (
     TrackerConfig,
     TrackStep,
     choose_fixation,
+    fixation_candidates,
     normalise_brightness,
     reacquire_fixation,
+    texture_energy,
     track_fixation,
 )
+from .truth import TruthSequence, load_truth
 from .virtual import (
+    VirtualFixation,
+    default_crop_px,
     virtual_fixation_frame,
     virtual_fixation_homography,
     virtual_window_inside,
 )
 from .writers import (
     CsvFrameWriter,
+    JsonlWriter,
     OverlayWriter,
+    RecordSink,
     display_bgr,
     draw_overlay,
+    ttc_colour_bgr,
     write_result_json,
 )
 
 __all__ = [
+    "CameraCalibration",
+    "load_calibration",
+    "FrameContext",
     "VideoLoomingEstimator",
+    "VideoFrameResult",
+    "TtcWarning",
+    "FixatedPoint",
+    "PointSettings",
+    "Region",
+    "TtcAlarm",
+    "choose_points",
+    "default_window_px",
     "process_stream",
     "window_quad",
     "CSV_FIELDS",
+    "csv_fields",
     "frame_record",
     "result_document",
     "summarize_records",
+    "warning_events",
+    "TruthSequence",
+    "load_truth",
     "IMAGE_SUFFIXES",
     "CameraSource",
     "Frame",
@@ -62,13 +92,20 @@ __all__ = [
     "TrackerConfig",
     "TrackStep",
     "choose_fixation",
+    "fixation_candidates",
+    "texture_energy",
     "normalise_brightness",
     "reacquire_fixation",
     "track_fixation",
+    "VirtualFixation",
+    "default_crop_px",
     "virtual_fixation_frame",
     "virtual_fixation_homography",
     "virtual_window_inside",
     "CsvFrameWriter",
+    "JsonlWriter",
+    "RecordSink",
+    "ttc_colour_bgr",
     "OverlayWriter",
     "display_bgr",
     "draw_overlay",

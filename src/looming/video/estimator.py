@@ -1,137 +1,437 @@
-"""Looming from an ordinary video: track a surface point, fixate it virtually, measure with any method."""
+"""Looming from an ordinary video: track surface points, fixate them virtually, measure with any method.
+
+:class:`VideoLoomingEstimator` follows a *primary* point (the top-level
+result of every frame) and, for a looming map, further points spread over
+the view (``points=N``) or one per cell of a grid (``grid=(rows, cols)``),
+each tracked, measured and re-fixated on its own (:mod:`looming.video.points`).
+
+**Automatic fixation** (``fixation="auto"``): the primary point should be
+what is coming.  The search region is the central half of the image (within
+a quarter of the image size of the principal point); in each of its four
+quadrants the most textured window that lies inside the quadrant is a
+candidate (:func:`looming.video.points.choose_points`), kept if its texture
+energy is at least a quarter of the best candidate's.  The candidates are
+all tracked and measured for the first ``probe_s`` seconds (at least 3
+frames, at most ``probe_max_frames``); the one with the highest mean valid
+looming over those frames is kept (the most textured when none measured
+anything).  During the probe each frame reports the candidate leading so
+far.
+
+**Re-fixation** (``refixate=True``): when a point is gone for good (it left
+the image, its window leaves the image, or re-acquiring it failed for
+``reacquire_frames`` frames; :class:`looming.video.points.FixatedPoint`),
+a new point is chosen in the same frame and a new *segment* begins: for
+the primary by the automatic rule above (a new probe), for a map point the
+most textured window in its own region (inside its grid cell where the
+window fits, or within the spacing around where it started).  ``refixate=False`` keeps the point and
+keeps trying to re-acquire it, as before.
+
+**Warnings** (``warn_ttc_s``): a point whose time to contact stays below
+``warn_ttc_s`` for ``warn_frames`` valid frames raises a warning
+(:class:`looming.video.points.TtcAlarm`); each frame's result lists the
+warnings that began in it.
+"""
 
 from __future__ import annotations
 
-from dataclasses import replace
+import math
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
-from ..core.estimator import LoomingEstimator
 from ..core.geometry import Camera
-from ..core.image import gray_frame
-from ..core.methods import DEFAULT_METHOD
+from ..core.methods import DEFAULT_METHOD, parse_method_spec
 from ..core.results import LoomingError, LoomingEstimate
-from ..core.validate import check_time
-from .tracking import FixationTracker, TrackerConfig, choose_fixation
-from .virtual import virtual_fixation_frame, virtual_window_inside
+from ..core.validate import check_int, check_real, check_time
+from .calibration import CameraCalibration
+from .context import FrameContext
+from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_window_px, largest_window_px
+from .tracking import TrackerConfig
+from .virtual import default_crop_px
 
-__all__ = ["VideoLoomingEstimator"]
-
+__all__ = ["VideoLoomingEstimator", "VideoFrameResult", "TtcWarning"]
 
 _FIXATION_AUTO = "auto"
 
 
+@dataclass(frozen=True)
+class TtcWarning:
+    """A warning that began in a frame: ``point_id``'s time to contact has stayed below the threshold."""
+
+    point_id: int
+    t_s: float
+    ttc_s: float
+    looming_per_s: float
+    fixation_xy: tuple[float, float] | None
+
+    def to_dict(self) -> dict[str, Any]:
+        xy = None if self.fixation_xy is None else [round(float(self.fixation_xy[0]), 3), round(float(self.fixation_xy[1]), 3)]
+        return {"point": self.point_id, "t_s": self.t_s, "ttc_s": round(self.ttc_s, 4), "looming_per_s": round(self.looming_per_s, 6), "fixation_xy": xy}
+
+
+@dataclass(frozen=True)
+class VideoFrameResult:
+    """Everything measured in one frame: the primary point, the looming map's points, the warnings that began."""
+
+    primary: LoomingEstimate
+    points: tuple[LoomingEstimate, ...] = ()
+    warnings: tuple[TtcWarning, ...] = ()
+
+
+@dataclass
+class _Probe:
+    """Candidates tracked side by side until the one looming most is known."""
+
+    candidates: list[FixatedPoint]
+    t0_s: float
+    frames: int = 0
+    looming: list[list[float]] = field(default_factory=list)
+
+    def leader(self) -> int:
+        means = [float(np.mean(v)) if v else -math.inf for v in self.looming]
+        best = max(range(len(means)), key=lambda i: (means[i], -i))
+        return best
+
+
 class VideoLoomingEstimator:
-    """Looming from an ordinary video: software fixation, virtual rotation, any method.
+    """Looming from an ordinary video: software fixation, virtual rotation, any method; a looming map.
 
     Parameters
     ----------
-    camera : Camera
-        Intrinsics of the video (focal length in pixels matters for the
-        virtual rotation).
-    window_px : int
-        Side of the measuring window.
+    camera : Camera or CameraCalibration
+        Intrinsics of the video (the focal length matters for the virtual
+        rotation); a :class:`~looming.video.calibration.CameraCalibration`
+        adds lens distortion, which is removed from the measuring windows.
+    window_px : int, optional
+        Side of the measuring window; by default a third of the shorter side
+        of the frame, within 64..200 px (:func:`looming.video.points.default_window_px`).
     method : str
         Looming method (:func:`looming.available_methods`; ``"robust"`` by default),
         optionally with options as ``"name:key=value"``.
     fixation : "auto" or (x, y)
-        The surface point to fixate: pixels in the first frame, or
-        ``"auto"`` for the most textured window near the centre
-        (:func:`choose_fixation`).
+        The primary surface point: pixels in the first frame, or ``"auto"``
+        (the candidate looming most over the first ``probe_s`` seconds; module docstring).
     virtual_fixation : bool
-        Warp each frame by ``K R K^-1`` so that the tracked point sits at the
-        principal point (True, the point of this class); False measures at the
-        tracked point in the original frame (the density law then holds only
-        approximately, ``NOTES.md``).
+        Rotate each point's view by ``K R K^-1`` so that it sits on the
+        optical axis (True, the point of this class); False measures at the
+        tracked point in the original frame.
     tracker : TrackerConfig, optional
     window_margin_px : int
-        The virtual window plus this margin on each side must come from inside
-        the source image, else the frame is invalid.
+        The window plus this margin on each side must come from inside the
+        source image, else the frame is invalid (or the point re-fixated).
+    points : int
+        Further points for a looming map, spread over the view: the most textured windows at least a spacing
+        ``sqrt(W H / N)`` apart (closer, down to a tenth of it, when too few are found).
+    grid : (rows, cols), optional
+        Instead of ``points``: one map point per cell of a ``rows x cols`` grid.
+    refixate : bool
+        Choose a new point when one is gone for good (module docstring).
+    reacquire_frames : int
+        Frames of failed re-acquisition of a lost point before it is replaced.
+    warn_ttc_s : float, optional
+        Warn when a point's time to contact stays below this many seconds (of the frames' clock).
+    warn_frames : int
+        For this many valid frames.
+    probe_s, probe_candidates, probe_max_frames
+        The automatic fixation's probe: its least duration, its most candidates (up to 5 are found), its most frames.
+    crop_px : int, optional
+        Side of the rendered crop of each virtual view (:func:`looming.video.virtual.default_crop_px`).
     **options
         Passed to the method.
 
     Notes
     -----
-    Each estimate's ``extras`` holds ``fixation_xy`` (the tracked point in the
-    source frame, or None while lost) and ``tracking`` (the
-    :class:`TrackStep` as a dict).  While the point is lost the estimate is
-    invalid with the reason; after re-acquisition the method restarts (it
-    needs a second frame again).
+    :meth:`update` returns the primary point's :class:`LoomingEstimate`
+    (its ``extras`` hold ``fixation_xy``, ``segment``, ``window_quad``,
+    ``tracking``, ``warning``); :meth:`update_frame` returns the whole
+    :class:`VideoFrameResult`.  While a point is lost its estimate is
+    invalid with the reason; after re-acquisition or re-fixation its method
+    restarts (it needs a second frame again).
     """
 
     def __init__(
         self,
-        camera: Camera,
-        window_px: int = 200,
+        camera: Camera | CameraCalibration,
+        window_px: int | None = None,
         method: str = DEFAULT_METHOD,
         fixation: str | tuple[float, float] = _FIXATION_AUTO,
         virtual_fixation: bool = True,
         tracker: TrackerConfig | None = None,
         window_margin_px: int = 0,
+        points: int = 0,
+        grid: tuple[int, int] | None = None,
+        refixate: bool = True,
+        reacquire_frames: int = 2,
+        warn_ttc_s: float | None = None,
+        warn_frames: int = 3,
+        probe_s: float = 0.25,
+        probe_candidates: int = 5,
+        probe_max_frames: int = 15,
+        crop_px: int | None = None,
         **options: Any,
     ) -> None:
-        self.estimator = LoomingEstimator(camera, window_px, method, **options)
-        self.camera, self.window_px = camera, int(window_px)
+        if isinstance(camera, CameraCalibration):
+            calibration = camera
+        elif isinstance(camera, Camera):
+            calibration = CameraCalibration.from_camera(camera)
+        else:
+            raise LoomingError(f"camera must be a looming.Camera or a CameraCalibration, got {type(camera).__name__}")
+        cam = calibration.camera
+        self.calibration, self.camera = calibration, cam
+        margin = check_int("window_margin_px", window_margin_px, 0)
+        largest = largest_window_px(calibration, bool(virtual_fixation), margin)
+        if window_px is None:
+            window_px = min(default_window_px(cam.width, cam.height), max(largest, 16))
+        window_px = check_int("window_px", window_px, 16)
+        if window_px > largest:
+            raise LoomingError(f"window_px={window_px} does not fit in a {cam.width} x {cam.height} image (the largest that fits is {largest})")
+        self.window_px = window_px
+        self._method_spec = method
+        name, _ = parse_method_spec(method)
         if isinstance(fixation, str):
             if fixation != _FIXATION_AUTO:
                 raise LoomingError(f"fixation must be 'auto' or (x, y), got {fixation!r}")
             self._fixation_spec: str | tuple[float, float] = fixation
         else:
             fx, fy = (float(v) for v in fixation)
-            if not camera.contains((fx, fy)):
-                raise LoomingError(f"fixation point ({fx:g}, {fy:g}) lies outside the {camera.width} x {camera.height} image")
+            if not cam.contains((fx, fy)):
+                raise LoomingError(f"fixation point ({fx:g}, {fy:g}) lies outside the {cam.width} x {cam.height} image")
             self._fixation_spec = (fx, fy)
         self.virtual_fixation = bool(virtual_fixation)
         self.tracker_config = tracker or TrackerConfig()
         self.window_margin_px = int(window_margin_px)
+        self.n_points = check_int("points", points, 0, 1024)
+        if grid is not None:
+            rows, cols = (check_int("grid rows", grid[0], 1, 64), check_int("grid columns", grid[1], 1, 64))
+            if self.n_points:
+                raise LoomingError("give points or grid, not both")
+            self.grid: tuple[int, int] | None = (rows, cols)
+        else:
+            self.grid = None
+        self.refixate = bool(refixate)
+        self.warn_ttc_s = None if warn_ttc_s is None else check_real("warn_ttc_s", warn_ttc_s, 0.0, lo_open=True)
+        self.warn_frames = check_int("warn_frames", warn_frames, 1)
+        self.probe_s = check_real("probe_s", probe_s, 0.0)
+        self.probe_candidates = check_int("probe_candidates", probe_candidates, 1, 32)
+        self.probe_max_frames = check_int("probe_max_frames", probe_max_frames, 3)
+        crop = default_crop_px(window_px) if crop_px is None else check_int("crop_px", crop_px, window_px)
+        self.settings = PointSettings(
+            calibration=calibration, window_px=window_px, method=method, options=dict(options),
+            virtual_fixation=self.virtual_fixation, tracker=self.tracker_config, window_margin_px=self.window_margin_px,
+            crop_px=crop, refixate=self.refixate, reacquire_frames=check_int("reacquire_frames", reacquire_frames, 0),
+        )
+        # one throw-away instance checks the method spec and options now, not at the first frame
+        FixatedPoint(0, self.settings, cam.principal_point)
+        self.method_name = name
         self.reset()
 
-    @property
-    def method_name(self) -> str:
-        return self.estimator.method_name
-
+    # -- state ---------------------------------------------------------------
     def reset(self) -> None:
-        self.estimator.reset()
-        self._tracker: FixationTracker | None = None
         self._last_t: float | None = None
-        self._method_live = False
+        self._primary: FixatedPoint | None = None
+        self._probe: _Probe | None = None
+        self._primary_segment = 0
+        self._started = False
+        self._waiting = ""  # why the primary point needs a new one, while no candidate is found
+        self._map: list[tuple[FixatedPoint | None, Region]] = []
+        self._map_started = False
+        self._alarms: dict[int, TtcAlarm] = {}
+        self._alarm_segment: dict[int, int] = {}
+        self.last_result: VideoFrameResult | None = None
         self.last_virtual_frame: np.ndarray | None = None
 
     @property
     def fixation_xy(self) -> tuple[float, float] | None:
-        """The tracked point in the last frame (None while lost or before the first frame)."""
-        return None if self._tracker is None else self._tracker.xy
+        """The primary point in the last frame (None while lost or before the first frame)."""
+        if self._primary is not None:
+            return self._primary.xy
+        if self._probe is not None:
+            return self._probe.candidates[self._probe.leader()].xy
+        return None
 
-    def update(self, frame: np.ndarray, t_s: float, slant_rate_rad_s: float | None = None) -> LoomingEstimate:
-        """Track, rotate, measure one frame taken at ``t_s`` seconds (strictly increasing)."""
+    @property
+    def central_region(self) -> Region:
+        """Where the primary point is chosen: within a quarter of the image size of the principal point."""
         cam = self.camera
+        return Region(cam.principal_point, (0.25 * cam.width, 0.25 * cam.height))
+
+    # -- one frame -------------------------------------------------------------
+    def update(self, frame: np.ndarray, t_s: float, slant_rate_rad_s: float | None = None) -> LoomingEstimate:
+        """Track, rotate, measure one frame taken at ``t_s`` seconds (strictly increasing); the primary point's estimate."""
+        return self.update_frame(frame, t_s, slant_rate_rad_s).primary
+
+    def update_frame(self, frame: np.ndarray, t_s: float, slant_rate_rad_s: float | None = None) -> VideoFrameResult:
+        """Track, rotate and measure every point in one frame."""
         t_s = check_time(t_s, self._last_t)
-        gray = gray_frame(frame, cam.shape)  # a copy: the tracker keeps it as the previous frame
+        ctx = FrameContext(frame, self.camera.shape, self.tracker_config)
         self._last_t = t_s
-        if self._tracker is None:
-            start = choose_fixation(gray, self.window_px, camera=cam) if self._fixation_spec == _FIXATION_AUTO else self._fixation_spec
-            self._tracker = FixationTracker(start, self.tracker_config)
-        step = self._tracker.update(gray)
-        track = step.to_dict()
-        if not step.valid:
-            self._restart_method()
-            return LoomingEstimate.invalid(t_s, step.reason, self.method_name, extras={"fixation_xy": None, "tracking": track})
-        extras = {"fixation_xy": [step.xy[0], step.xy[1]], "tracking": track}
-        if self.virtual_fixation:
-            virtual, H = virtual_fixation_frame(gray, cam, step.xy)
-            self.last_virtual_frame = virtual
-            if not virtual_window_inside(cam, H, self.window_px + 2 * self.window_margin_px):
-                self._restart_method()
-                return LoomingEstimate.invalid(t_s, "the virtually fixated window leaves the image", self.method_name, extras=extras)
-            est = self.estimator.update(virtual, t_s, None, slant_rate_rad_s)
-        else:
-            est = self.estimator.update(gray, t_s, step.xy, slant_rate_rad_s)
-        self._method_live = True
-        return replace(est, extras={**est.extras, **extras})
+        primary = self._update_primary(ctx, t_s, slant_rate_rad_s)
+        if not self._map_started and (self.n_points or self.grid):
+            self._start_map(ctx)
+        points = tuple(self._update_map_point(i, ctx, t_s, slant_rate_rad_s) for i in range(len(self._map)))
+        warnings: list[TtcWarning] = []
+        primary = self._alarm(primary, warnings)
+        points = tuple(self._alarm(p, warnings) for p in points)
+        res = VideoFrameResult(primary, points, tuple(warnings))
+        self.last_result = res
+        return res
 
-    def _restart_method(self) -> None:
-        if self._method_live:
-            self.estimator.reset()
-            self._method_live = False
+    def _alarm(self, est: LoomingEstimate, warnings: list[TtcWarning]) -> LoomingEstimate:
+        if self.warn_ttc_s is None:
+            return replace(est, extras={**est.extras, "warning": False})
+        pid = int(est.extras.get("point_id", 0))
+        seg = int(est.extras.get("segment", 0))
+        alarm = self._alarms.setdefault(pid, TtcAlarm(self.warn_ttc_s, self.warn_frames))
+        if self._alarm_segment.get(pid) != seg:
+            alarm.reset()
+            self._alarm_segment[pid] = seg
+        active, fired = alarm.update(est)
+        if fired:
+            xy = est.extras.get("fixation_xy")
+            warnings.append(TtcWarning(pid, est.t_s, est.ttc_s, est.looming_per_s, tuple(xy) if xy is not None else None))
+        return replace(est, extras={**est.extras, "warning": bool(active)})
 
+    # -- the primary point -----------------------------------------------------
+    def _new_point(self, pid: int, xy: tuple[float, float], segment: int) -> FixatedPoint:
+        return FixatedPoint(pid, self.settings, xy, segment)
+
+    def probe_starts(self, ctx: FrameContext) -> list[tuple[float, float]]:
+        """The automatic fixation's candidates in this frame, most textured first (module docstring)."""
+        (cx, cy), (rx, ry) = self.central_region.center_xy, self.central_region.half_extent_xy
+        n = self.window_px
+        best = choose_points(ctx, self.settings, self.central_region)
+        quads = [Region.holding_windows(x0, y0, x0 + rx, y0 + ry, n) for y0 in (cy - ry, cy) for x0 in (cx - rx, cx)]
+        found = best + [xy for q in quads for xy in choose_points(ctx, self.settings, q)]
+        e = ctx.energy(n)
+        h, w = e.shape
+        score = [float(e[min(h - 1, max(0, round(y))), min(w - 1, max(0, round(x)))]) for x, y in found]
+        order = sorted(range(len(found)), key=lambda i: -score[i])
+        out: list[tuple[float, float]] = []
+        for i in order:
+            if score[i] < 0.25 * score[order[0]] or any(math.dist(found[i], q) < n / 4.0 for q in out):
+                continue
+            out.append(found[i])
+        return out[: self.probe_candidates]
+
+    def _start_probe(self, ctx: FrameContext, t_s: float, segment: int) -> bool:
+        """Start the automatic fixation's probe in this frame; False when there is no candidate (a blank frame)."""
+        self._primary, self._probe = None, None
+        starts = self.probe_starts(ctx)
+        if not starts:
+            return False
+        cands = [self._new_point(0, xy, segment) for xy in starts]
+        self._probe = _Probe(cands, t_s, 0, [[] for _ in cands])
+        return True
+
+    def _no_point(self, t_s: float, why: str) -> LoomingEstimate:
+        reason = "no textured window to fixate" + (f" (the last point: {why})" if why else "")
+        return LoomingEstimate.invalid(t_s, reason, self.method_name,
+                                       extras={"point_id": 0, "segment": self._primary_segment, "fixation_xy": None, "window_quad": None})
+
+    def _update_primary(self, ctx: FrameContext, t_s: float, rate: float | None) -> LoomingEstimate:
+        why = self._waiting
+        if self._primary is None and self._probe is None:
+            if self._fixation_spec != _FIXATION_AUTO and not self._started:
+                self._primary = self._new_point(0, self._fixation_spec, 0)
+            elif not self._start_probe(ctx, t_s, self._primary_segment):
+                return self._no_point(t_s, why)
+            self._started = True
+        if self._primary is not None:
+            est = self._primary.update(ctx, t_s, rate)
+            if self._primary.needs_new_point is None or not self.refixate:
+                self._waiting = ""
+                self.last_virtual_frame = self._primary.last_view
+                return est
+            why = self._primary.needs_new_point
+            self._primary_segment += 1
+            if not self._start_probe(ctx, t_s, self._primary_segment):
+                self._waiting = why
+                return self._no_point(t_s, why)
+        self._waiting = ""
+        probe = self._probe
+        assert probe is not None
+        ests = [c.update(ctx, t_s, rate) for c in probe.candidates]
+        for k, e in enumerate(ests):
+            if e.valid:
+                probe.looming[k].append(float(e.looming_per_s))
+        probe.frames += 1
+        lead = probe.leader()
+        est = ests[lead]
+        done = len(probe.candidates) == 1 or probe.frames >= self.probe_max_frames or (probe.frames >= 3 and t_s - probe.t0_s >= self.probe_s)
+        extras = {**est.extras, "probing": not done, "candidates": len(probe.candidates)}
+        if why:
+            extras["refixated"] = why
+        if done:
+            self._primary, self._probe = probe.candidates[lead], None
+        self.last_virtual_frame = probe.candidates[lead].last_view
+        return replace(est, extras=extras)
+
+    # -- the looming map ---------------------------------------------------------
+    def _map_regions(self, ctx: FrameContext) -> list[tuple[tuple[float, float] | None, Region]]:
+        cam = self.camera
+        w, h = cam.width, cam.height
+        if self.grid is not None:
+            rows, cols = self.grid
+            out = []
+            for r in range(rows):
+                for c in range(cols):
+                    # windows inside the cell where they fit (a window across a depth edge mixes two loomings)
+                    reg = Region.holding_windows(c * w / cols - 0.5, r * h / rows - 0.5, (c + 1) * w / cols - 0.5, (r + 1) * h / rows - 0.5,
+                                                 self.window_px, (r, c))
+                    best = choose_points(ctx, self.settings, reg)
+                    out.append((best[0] if best else None, reg))
+            return out
+        return [(xy, reg) for xy, reg in self.spread_points(ctx, self.n_points)]
+
+    def spread_points(self, ctx: FrameContext, n: int) -> list[tuple[tuple[float, float], Region]]:
+        """``n`` textured points spread over the view, each with the region it is re-fixated in.
+
+        The rule: candidates are the measurable windows at least a quarter
+        window apart (:func:`looming.video.points.choose_points` over the whole
+        frame) whose texture energy is at least half the median candidate's;
+        the most textured comes first, then each next is the candidate
+        farthest from those already chosen (so they spread like a grid).  A
+        point's region is the box around it out to half the distance to its
+        nearest neighbour.
+        """
+        cam = self.camera
+        w, h = cam.width, cam.height
+        whole = Region(((w - 1) / 2.0, (h - 1) / 2.0), (w / 2.0, h / 2.0))
+        cands = choose_points(ctx, self.settings, whole, count=4096, min_spacing_px=self.window_px / 4.0)
+        if not cands:
+            return []
+        e = ctx.energy(self.window_px)
+        en = np.array([e[min(h - 1, max(0, round(y))), min(w - 1, max(0, round(x)))] for x, y in cands])
+        keep = [c for c, v in zip(cands, en) if v >= 0.5 * float(np.median(en))]
+        chosen = [keep[0]]
+        while len(chosen) < min(n, len(keep)):
+            d = [min(math.dist(c, q) for q in chosen) for c in keep]
+            chosen.append(keep[int(np.argmax(d))])
+        out = []
+        for xy in chosen:
+            near = min((math.dist(xy, q) for q in chosen if q is not xy), default=max(w, h))
+            half = max(near / 2.0, self.window_px / 8.0)
+            out.append((xy, Region(xy, (half, half))))
+        return out
+
+    def _start_map(self, ctx: FrameContext) -> None:
+        self._map_started = True
+        self._map = [(None if xy is None else self._new_point(i + 1, xy, 0), reg) for i, (xy, reg) in enumerate(self._map_regions(ctx))]
+
+    def _update_map_point(self, i: int, ctx: FrameContext, t_s: float, rate: float | None) -> LoomingEstimate:
+        p, reg = self._map[i]
+        pid = i + 1
+        if p is None:  # nothing measurable in its region yet
+            best = choose_points(ctx, self.settings, reg)
+            if not best:
+                return LoomingEstimate.invalid(t_s, "no textured window that fits in its region", self.method_name,
+                                               extras={"point_id": pid, "segment": 0, "fixation_xy": None, "window_quad": None, "cell": reg.cell})
+            p = self._new_point(pid, best[0], 0)
+            self._map[i] = (p, reg)
+        est = p.update(ctx, t_s, rate)
+        if p.needs_new_point is not None and self.refixate:
+            best = choose_points(ctx, self.settings, reg)
+            if best:
+                est = p.restart(best[0], ctx, t_s, rate, why=p.needs_new_point)
+        return replace(est, extras={**est.extras, "cell": reg.cell})

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any, Callable, Iterable
+from typing import Any, Callable, Iterable, Sequence
 
 import cv2
 import numpy as np
@@ -11,13 +11,17 @@ from ..core.results import LoomingEstimate
 from .records import frame_record
 from .sources import Frame
 from .virtual import virtual_fixation_homography
-from .writers import CsvFrameWriter, OverlayWriter, display_bgr, draw_overlay
+from .writers import OverlayWriter, RecordSink, display_bgr, draw_overlay
 
 __all__ = ["process_stream", "window_quad"]
 
 
 def window_quad(estimator: Any, estimate: LoomingEstimate) -> np.ndarray | None:
-    """The measuring window in the source frame: the square, or its preimage under the virtual rotation."""
+    """The measuring window in the source frame: its outline as the estimate gives it
+    (``extras["window_quad"]``), else the square, or its preimage under the virtual rotation."""
+    quad = estimate.extras.get("window_quad")
+    if quad is not None:
+        return np.asarray(quad, dtype=np.float64)
     fx = estimate.extras.get("fixation_xy")
     if fx is None:
         return None
@@ -34,43 +38,52 @@ def window_quad(estimator: Any, estimate: LoomingEstimate) -> np.ndarray | None:
 def process_stream(
     frames: Iterable[Frame],
     estimator: Any,
-    csv_writer: CsvFrameWriter | None = None,
+    csv_writer: RecordSink | None = None,
     overlay: OverlayWriter | None = None,
     on_frame: Callable[[dict[str, Any]], None] | None = None,
     finish: Callable[[list[dict[str, Any]], BaseException | None], None] | None = None,
+    sinks: Sequence[RecordSink] = (),
+    time_unit: str = "s",
 ) -> list[dict[str, Any]]:
     """Read, estimate and write one frame at a time; returns the frame records.
 
     ``estimator`` is a :class:`looming.video.VideoLoomingEstimator` (or
-    anything with ``update(image, t_s) -> LoomingEstimate``).  Each record is
-    written to the CSV (and flushed) and each overlay frame to the MP4 as soon
-    as it is made.  Whatever stops the loop (the end, an error, Ctrl-C),
-    the writers are closed and ``finish(records, error)`` runs (it writes the
-    JSON document) before the error propagates.
+    anything with ``update(image, t_s) -> LoomingEstimate``; with
+    ``update_frame`` its looming map is recorded and drawn too).  Each record
+    goes to the CSV writer and every sink (each flushes it) and each overlay
+    frame to the MP4 as soon as it is made.  Whatever stops the loop (the
+    end, an error, Ctrl-C), the writers are closed and ``finish(records,
+    error)`` runs (it writes the JSON document) before the error propagates.
+    ``time_unit`` (``"s"`` or ``"frame"``) labels the overlay's times.
     """
     records: list[dict[str, Any]] = []
     error: BaseException | None = None
+    writers = [w for w in (csv_writer, *sinks) if w is not None]
+    has_map = bool(getattr(estimator, "n_points", 0) or getattr(estimator, "grid", None))
     try:
         for fr in frames:
-            est = estimator.update(fr.image, fr.t_s)
-            rec = frame_record(fr.index, est)
+            if hasattr(estimator, "update_frame"):
+                res = estimator.update_frame(fr.image, fr.t_s)
+                est, points = res.primary, res.points
+            else:
+                est, points = estimator.update(fr.image, fr.t_s), ()
+            rec = frame_record(fr.index, est, points if has_map else None)
             records.append(rec)
-            if csv_writer is not None:
-                csv_writer.write(rec)
+            for w in writers:
+                w.write(rec)
             if overlay is not None:
-                overlay.write(draw_overlay(display_bgr(fr.image), est, window_quad(estimator, est)))
+                overlay.write(draw_overlay(display_bgr(fr.image), est, window_quad(estimator, est), points,
+                                           getattr(estimator, "grid", None), getattr(estimator, "warn_ttc_s", None), time_unit))
             if on_frame is not None:
                 on_frame(rec)
     except BaseException as exc:  # noqa: BLE001 - re-raised after the writers are finished
         error = exc
         raise
     finally:
-        if csv_writer is not None:
-            csv_writer.close()
+        for w in writers:
+            w.close()
         if overlay is not None:
             overlay.close()
         if finish is not None:
             finish(records, error)
     return records
-
-

@@ -64,6 +64,10 @@ def _natural_key(path: Path) -> list:
 class ImageSequenceSource:
     """Images of a folder or a glob pattern, in name order, at ``fps`` frames per second.
 
+    Without ``fps`` the frames are one time unit apart and :attr:`time_unit`
+    is ``"frame"``: times, looming and time to contact are then per frame,
+    not per second (an image folder states no frame rate).
+
     Raises
     ------
     LoomingError
@@ -72,8 +76,11 @@ class ImageSequenceSource:
         been processed).
     """
 
-    def __init__(self, spec: str, fps: float = 1.0) -> None:
-        _check_fps(fps)
+    def __init__(self, spec: str, fps: float | None = None) -> None:
+        if fps is not None:
+            _check_fps(fps)
+        self.time_unit = "s" if fps is not None else "frame"
+        fps = 1.0 if fps is None else fps
         p = Path(spec)
         if p.is_dir():
             paths = [q for q in p.iterdir() if q.is_file() and q.suffix.lower() in IMAGE_SUFFIXES]
@@ -162,6 +169,7 @@ class VideoFileSource(_CaptureSource):
         if not cap.isOpened():
             raise LoomingError(f"cannot open video {path} (not a video, corrupt, or an unsupported codec)")
         super().__init__(cap, f"video {path} holds no readable frames")
+        self.time_unit = "s"
         if fps is None:
             fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
             if not math.isfinite(fps) or fps <= 0:
@@ -191,6 +199,7 @@ class CameraSource(_CaptureSource):
             raise LoomingError(f"cannot open camera {index}")
         super().__init__(cap, f"camera {index} opened but gives no frames")
         self._t0 = time.monotonic()
+        self.time_unit = "s"
         self.fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0) or None
         self.description = f"camera {index}"
 
@@ -206,17 +215,17 @@ def _check_fps(fps: float) -> None:
 def open_source(spec: str, fps: float | None = None) -> ImageSequenceSource | VideoFileSource | CameraSource:
     """Open ``spec``: a camera index (``"0"``), a folder, a glob pattern, a video file or one image.
 
-    ``fps`` times image sequences (default 1 frame per second) and overrides
-    the frame rate of a video file.
+    ``fps`` times image sequences (without it their times count frames:
+    ``time_unit`` is ``"frame"``) and overrides the frame rate of a video file.
     """
     spec = str(spec)
     if re.fullmatch(r"\d+", spec) and not Path(spec).exists():
         return CameraSource(int(spec))
     p = Path(spec)
     if p.is_dir() or (any(c in spec for c in "*?[") and not p.exists()):
-        return ImageSequenceSource(spec, fps if fps is not None else 1.0)
+        return ImageSequenceSource(spec, fps)
     if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES:
-        return ImageSequenceSource(spec, fps if fps is not None else 1.0)
+        return ImageSequenceSource(spec, fps)
     if not p.exists():
         raise LoomingError(f"no such file, folder or camera: {spec}")
     return VideoFileSource(spec, fps)

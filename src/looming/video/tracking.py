@@ -485,13 +485,15 @@ def fixation_candidates(
     d2 = ((X - cx) / max(rx, 1.0)) ** 2 + ((Y - cy) / max(ry, 1.0)) ** 2
     score = (e + 1e-6) * (1.0 - 0.5 * np.minimum(d2, 2.0) / 2.0)
     out: list[tuple[float, float]] = []
+    taken = np.empty((0, 2))
     for i in np.argsort(-score, axis=None, kind="stable"):
         xy = (float(X.flat[i]), float(Y.flat[i]))
-        if any(math.dist(xy, q) < min_spacing_px for q in out):
+        if min_spacing_px > 0 and taken.size and float(np.min(np.hypot(taken[:, 0] - xy[0], taken[:, 1] - xy[1]))) < min_spacing_px:
             continue
         if accept is not None and not accept(xy):
             continue
         out.append(xy)
+        taken = np.vstack([taken, xy])
         if len(out) >= count:
             break
     return out

@@ -10,16 +10,27 @@ holds (eqs. 6 to 11 with ``x = y = 0``; off the axis the image density is
 ``gamma = k R^2 f / (|p|^3 cos theta')``, ``NOTES.md``).  Looming does not
 depend on camera rotation (section 2.1 of the paper), so the virtual rotation
 changes nothing but the geometry of the window.
+
+:class:`VirtualFixation` renders only the square of the virtual view that a
+method reads (``crop_px``, about 1.5 windows), from only the source pixels
+it comes from, and removes lens distortion on the way when the camera has
+a calibration (:class:`looming.video.calibration.CameraCalibration`): the
+crop is the image of a pinhole camera of focal ``sqrt(fx fy)`` whose
+principal point is the crop's centre.
 """
 
 from __future__ import annotations
+
+import math
+from typing import Callable
 
 import cv2
 import numpy as np
 
 from ..core.geometry import Camera, rotation_fixating
+from .calibration import CameraCalibration
 
-__all__ = ["virtual_fixation_homography", "virtual_fixation_frame", "virtual_window_inside"]
+__all__ = ["virtual_fixation_homography", "virtual_fixation_frame", "virtual_window_inside", "VirtualFixation", "default_crop_px"]
 
 
 def virtual_fixation_homography(camera: Camera, xy: tuple[float, float]) -> np.ndarray:
@@ -78,3 +89,114 @@ def virtual_window_inside(camera: Camera, H: np.ndarray, size_px: int) -> bool:
     return bool(np.all((x >= -0.5) & (x <= camera.width - 0.5) & (y >= -0.5) & (y <= camera.height - 0.5)))
 
 
+
+
+def default_crop_px(window_px: int) -> int:
+    """Side of the virtual view rendered for a ``window_px`` window: ``max(1.5 n, n + 64)``, even.
+
+    It holds what the built-in methods read around the fixation point: the
+    robust method's window enlarged by the expected magnification (at most
+    its DFT side, 1.28 to 1.34 n) and its half-size sub-windows (centres
+    ``m n / 4`` out), the paper's and the baselines' margins (16 to 32 px a side).
+    """
+    n = int(window_px)
+    side = max(int(math.ceil(1.5 * n)), n + 64)
+    return side + (side % 2)
+
+
+class VirtualFixation:
+    """The virtual rotation that fixates one point of one frame, and the crop of the view it gives.
+
+    Parameters
+    ----------
+    calibration : CameraCalibration
+        The source camera (its :attr:`~CameraCalibration.camera` is the ideal one measured in).
+    xy : (float, float)
+        The point in the source frame (distorted pixels, as tracked).
+    crop_px : int
+        Side of the square of the virtual view that is rendered, centred on the principal point.
+
+    Attributes
+    ----------
+    R : ndarray (3, 3)
+        Source camera frame -> virtual camera frame (:func:`rotation_fixating` of the undistorted point).
+    crop_camera : Camera
+        The camera of the crop: the ideal focal length, principal point at the crop's centre.
+    fixation_xy : (float, float)
+        The fixated point in the crop: its centre.
+    homography : ndarray (3, 3) or None
+        Source pixel -> crop pixel, ``K_crop R K^-1`` (None with lens distortion: no homography then).
+    """
+
+    def __init__(self, calibration: CameraCalibration, xy: tuple[float, float], crop_px: int) -> None:
+        self.calibration = calibration
+        cam = calibration.camera
+        self.ideal_xy = tuple(float(v) for v in calibration.undistort_xy(np.asarray(xy, dtype=np.float64)))
+        self.R = rotation_fixating(cam, self.ideal_xy)
+        s = int(crop_px)
+        c = (s - 1) / 2.0
+        self.crop_camera = Camera(s, s, cam.focal_px, c, c)
+        self.fixation_xy = (c, c)
+        self._crop_from_ideal = self.crop_camera.K @ self.R @ np.linalg.inv(cam.K)
+        self.homography = self._crop_from_ideal if calibration.is_ideal else None
+
+    def source_xy(self, crop_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Crop pixels (N, 2) -> source pixels (N, 2), and whether each comes from in front of the camera."""
+        p = np.asarray(crop_xy, dtype=np.float64).reshape(-1, 2)
+        hp = np.linalg.inv(self._crop_from_ideal) @ np.vstack([p.T, np.ones(len(p))])
+        front = hp[2] > 1e-12
+        ideal = (hp[:2] / np.where(front, hp[2], 1.0)).T
+        if not self.calibration.is_ideal:
+            ideal = self.calibration.distort_xy(ideal)
+        return ideal, front
+
+    def window_outline(self, side_px: float) -> np.ndarray:
+        """The ``side_px`` square at the crop's centre as a polygon in source pixels (N, 2): its four
+        corners without distortion (a homography maps it to a quadrilateral), 8 points an edge with it."""
+        return self.source_xy(self._square(side_px))[0]
+
+    def inside(self, side_px: float) -> bool:
+        """Whether the ``side_px`` square at the crop's centre comes from inside the source image."""
+        src, front = self.source_xy(self._square(side_px))
+        w, h = self.calibration.width, self.calibration.height
+        x, y = src[:, 0], src[:, 1]
+        return bool(np.all(front) and np.all((x >= -0.5) & (x <= w - 0.5) & (y >= -0.5) & (y <= h - 0.5)))
+
+    def _square(self, side_px: float) -> np.ndarray:
+        half = side_px / 2.0
+        fx, fy = self.fixation_xy
+        k = 1 if self.calibration.is_ideal else 8
+        t = np.arange(k)[:, None] / k
+        corners = np.array([[fx - half, fy - half], [fx + half, fy - half], [fx + half, fy + half], [fx - half, fy + half]])
+        return np.concatenate([corners[i] + t * (corners[(i + 1) % 4] - corners[i]) for i in range(4)])
+
+    def render(self, gray_region: Callable[[int, int, int, int], np.ndarray], interpolation: int = cv2.INTER_CUBIC) -> np.ndarray:
+        """The crop of the virtual view (float32, ``crop_px`` square).
+
+        ``gray_region(x0, y0, x1, y1)`` returns the float grey of that
+        rectangle of the source frame (clipped to it); only the rectangle the
+        crop comes from (plus the interpolation's reach) is asked for.
+        Pixels of the crop whose source lies outside the frame mirror it
+        (BORDER_REFLECT_101), as a warp of the whole frame would.
+        """
+        cal = self.calibration
+        s = self.crop_camera.width
+        maps = None
+        if cal.is_ideal:
+            src, front = self.source_xy(np.array([[-0.5, -0.5], [s - 0.5, -0.5], [s - 0.5, s - 0.5], [-0.5, s - 0.5]]))
+            ok = bool(np.all(front))
+        else:
+            maps = cv2.initUndistortRectifyMap(cal.K, cal.dist if cal.dist.size else None, self.R, self.crop_camera.K, (s, s), cv2.CV_32FC1)
+            src = np.array([[maps[0].min(), maps[1].min()], [maps[0].max(), maps[1].max()]], dtype=np.float64)
+            ok = True
+        x0, y0, x1, y1 = 0, 0, cal.width, cal.height
+        if ok and np.all(np.isfinite(src)):
+            bx0, by0 = max(0, int(math.floor(src[:, 0].min())) - 3), max(0, int(math.floor(src[:, 1].min())) - 3)
+            bx1, by1 = min(cal.width, int(math.ceil(src[:, 0].max())) + 4), min(cal.height, int(math.ceil(src[:, 1].max())) + 4)
+            if bx1 - bx0 >= 8 and by1 - by0 >= 8:  # else (the crop comes from outside): mirror the whole frame
+                x0, y0, x1, y1 = bx0, by0, bx1, by1
+        region = np.ascontiguousarray(gray_region(x0, y0, x1, y1), dtype=np.float32)
+        if maps is None:
+            T = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])  # region pixel -> source pixel
+            return cv2.warpPerspective(region, self.homography @ T, (s, s), flags=interpolation, borderMode=cv2.BORDER_REFLECT_101)
+        return cv2.remap(region, maps[0] - np.float32(x0), maps[1] - np.float32(y0), interpolation, borderMode=cv2.BORDER_REFLECT_101)

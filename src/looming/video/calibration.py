@@ -1,0 +1,280 @@
+"""Camera calibration files: OpenCV FileStorage (YAML, XML, JSON) and ROS ``camera_info`` YAML.
+
+A calibrated camera has a matrix ``K`` (``fx``, ``fy``, ``cx``, ``cy``,
+skew) and lens distortion (OpenCV's model: ``k1 k2 p1 p2 [k3 [k4 k5 k6
+[s1 s2 s3 s4 [tx ty]]]]``; ROS calls it ``plumb_bob`` or
+``rational_polynomial``).  :class:`CameraCalibration` holds them;
+:func:`load_calibration` reads them from a file.  The video path measures in
+an *ideal* pinhole camera (:attr:`CameraCalibration.camera`: square pixels,
+focal ``sqrt(fx fy)``, the same principal point, no distortion): the
+virtual fixation maps the measuring window from the distorted frame into it
+(``cv2.initUndistortRectifyMap``), so the window is free of distortion
+while tracking runs on the frames as they are.
+
+Files read (keys looked up in this order; the first found is used):
+
+* camera matrix: ``camera_matrix``, ``cameraMatrix``, ``K``, ``k``,
+  ``intrinsic_matrix``, ``Camera_Matrix``, ``M``;
+* distortion: ``distortion_coefficients``, ``dist_coeffs``, ``distCoeffs``,
+  ``distortion``, ``D``, ``d``, ``Distortion_Coefficients`` (absent: none);
+* image size: ``image_width``/``image_height``, ``width``/``height``, or
+  ``image_size``/``imageSize`` as ``[width, height]`` (absent: the video's;
+  a video of the same aspect ratio at another resolution scales ``K``).
+
+A matrix is an OpenCV ``!!opencv-matrix`` (``type_id: opencv-matrix`` in
+XML and JSON), a ROS map with ``rows``, ``cols`` and ``data``, or a plain
+list.  ROS's ``distortion_model`` must be ``plumb_bob`` or
+``rational_polynomial`` (``equidistant``, the fisheye model, is refused).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ..core.geometry import Camera, undistort_pixels
+from ..core.results import LoomingError
+
+__all__ = ["CameraCalibration", "load_calibration"]
+
+_K_KEYS = ("camera_matrix", "cameraMatrix", "K", "k", "intrinsic_matrix", "Camera_Matrix", "M")
+_D_KEYS = ("distortion_coefficients", "dist_coeffs", "distCoeffs", "distortion", "D", "d", "Distortion_Coefficients")
+_MODELS = ("plumb_bob", "rational_polynomial", "radtan", "opencv", "")
+_DIST_LENGTHS = (0, 4, 5, 8, 12, 14)
+
+
+@dataclass(frozen=True)
+class CameraCalibration:
+    """Intrinsics of a real camera: its matrix and its lens distortion.
+
+    Parameters
+    ----------
+    width, height : int or None
+        Image size the calibration is for, pixels (None: not stated, taken
+        as the video's by :meth:`for_size`).
+    K : ndarray (3, 3)
+        ``[[fx, s, cx], [0, fy, cy], [0, 0, 1]]`` (pixels).
+    dist : ndarray (n,)
+        OpenCV distortion coefficients (n = 0, 4, 5, 8, 12 or 14); zeros or
+        empty for none.
+    source : str
+        Where it came from (for messages and the JSON summary).
+    """
+
+    width: int | None
+    height: int | None
+    K: np.ndarray = field(repr=False)
+    dist: np.ndarray = field(default_factory=lambda: np.zeros(0), repr=False)
+    source: str = ""
+
+    def __post_init__(self) -> None:
+        K = np.asarray(self.K, dtype=np.float64)
+        if K.shape != (3, 3) or not np.all(np.isfinite(K)):
+            raise LoomingError(f"camera matrix must be 3 x 3 and finite, got shape {K.shape}")
+        K = K / K[2, 2] if K[2, 2] not in (0.0,) else K
+        if not (K[0, 0] > 0 and K[1, 1] > 0) or abs(K[1, 0]) + abs(K[2, 0]) + abs(K[2, 1]) > 1e-9:
+            raise LoomingError(f"camera matrix must read [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy > 0, got {K.tolist()}")
+        d = np.asarray(self.dist, dtype=np.float64).ravel()
+        if d.size not in _DIST_LENGTHS or not np.all(np.isfinite(d)):
+            raise LoomingError(f"distortion must have 4, 5, 8, 12 or 14 finite coefficients, got {d.size}")
+        if (self.width is None) != (self.height is None):
+            raise LoomingError("calibration width and height must both be given or both be None")
+        for name in ("width", "height"):
+            v = getattr(self, name)
+            if v is not None and (not isinstance(v, (int, np.integer)) or v < 8):
+                raise LoomingError(f"calibration {name} must be an integer >= 8, got {v!r}")
+            object.__setattr__(self, name, None if v is None else int(v))
+        object.__setattr__(self, "K", K)
+        object.__setattr__(self, "dist", d)
+
+    @staticmethod
+    def from_camera(camera: Camera) -> "CameraCalibration":
+        """The calibration of an ideal camera (no distortion)."""
+        return CameraCalibration(camera.width, camera.height, camera.K, np.zeros(0), "pinhole")
+
+    @property
+    def fx(self) -> float:
+        return float(self.K[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.K[1, 1])
+
+    @property
+    def principal_point(self) -> tuple[float, float]:
+        return (float(self.K[0, 2]), float(self.K[1, 2]))
+
+    @property
+    def has_distortion(self) -> bool:
+        return bool(self.dist.size and np.any(self.dist != 0))
+
+    @property
+    def is_ideal(self) -> bool:
+        """No distortion, square pixels, no skew: the frame itself is the ideal camera's."""
+        return not self.has_distortion and self.K[0, 0] == self.K[1, 1] and self.K[0, 1] == 0
+
+    @property
+    def camera(self) -> Camera:
+        """The ideal pinhole camera the window is measured in: focal ``sqrt(fx fy)``, the same principal point."""
+        if self.width is None or self.height is None:
+            raise LoomingError("the calibration states no image size: use for_size(width, height) first")
+        cx, cy = self.principal_point
+        return Camera(self.width, self.height, math.sqrt(self.fx * self.fy), cx, cy)
+
+    def with_principal_point(self, cx: float, cy: float) -> "CameraCalibration":
+        K = self.K.copy()
+        K[0, 2], K[1, 2] = float(cx), float(cy)
+        return replace(self, K=K)
+
+    def for_size(self, width: int, height: int) -> "CameraCalibration":
+        """The calibration for frames of ``width x height``: as it is when it states no size or that
+        size, scaled when the video has the same aspect ratio at another resolution.
+
+        Raises LoomingError when the aspect ratio differs (more than 1 %): a cropped video is not a scaled one.
+        """
+        if self.width is None or self.height is None:
+            return replace(self, width=int(width), height=int(height))
+        if (width, height) == (self.width, self.height):
+            return self
+        sx, sy = width / self.width, height / self.height
+        if abs(sx / sy - 1.0) > 0.01:
+            raise LoomingError(
+                f"calibration{' ' + self.source if self.source else ''} is for {self.width} x {self.height} images "
+                f"but the video is {width} x {height} (another aspect ratio)"
+            )
+        K = self.K.copy()
+        K[0, 0] *= sx
+        K[0, 1] *= sx
+        K[1, 1] *= sy
+        K[0, 2] = (K[0, 2] + 0.5) * sx - 0.5  # pixel centres at integers
+        K[1, 2] = (K[1, 2] + 0.5) * sy - 0.5
+        return replace(self, width=int(width), height=int(height), K=K)
+
+    def undistort_xy(self, xy: tuple[float, float] | np.ndarray) -> np.ndarray:
+        """Pixels of the frame -> pixels of the ideal camera (:attr:`camera`); (N, 2) or (2,)."""
+        p = np.asarray(xy, dtype=np.float64)
+        if self.is_ideal:
+            return p.copy()
+        d = self.dist if self.dist.size else np.zeros(5)
+        return undistort_pixels(p.reshape(-1, 2), self.K, d, self.camera.K).reshape(p.shape)
+
+    def distort_xy(self, xy_ideal: tuple[float, float] | np.ndarray) -> np.ndarray:
+        """Pixels of the ideal camera -> pixels of the frame; (N, 2) or (2,)."""
+        p = np.asarray(xy_ideal, dtype=np.float64)
+        if self.is_ideal:
+            return p.copy()
+        cam = self.camera
+        rays = np.stack([(p.reshape(-1, 2)[:, 0] - cam.cx) / cam.focal_px, (p.reshape(-1, 2)[:, 1] - cam.cy) / cam.focal_px,
+                         np.ones(p.size // 2)], axis=1)
+        out, _ = cv2.projectPoints(rays, np.zeros(3), np.zeros(3), self.K, self.dist if self.dist.size else None)
+        return out.reshape(p.shape)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "source": self.source, "width": self.width, "height": self.height,
+            "camera_matrix": [[round(float(v), 6) for v in row] for row in self.K],
+            "distortion": [float(v) for v in self.dist],
+        }
+
+
+def _node_values(node: Any) -> list[float] | None:
+    """The numbers of a FileStorage node: an OpenCV matrix, a ROS ``{rows, cols, data}`` map, or a list."""
+    if node is None or node.empty() or node.isNone():
+        return None
+    if node.isMap() and not node.getNode("dt").empty():  # an OpenCV matrix
+        try:
+            m = node.mat()
+        except cv2.error:
+            m = None
+        if m is not None:
+            return [float(v) for v in np.asarray(m, dtype=np.float64).ravel()]
+    if node.isMap():
+        data = node.getNode("data")
+        return _node_values(data) if not data.empty() else None
+    if node.isSeq():
+        vals = []
+        for i in range(node.size()):
+            item = node.at(i)
+            if item.isSeq():
+                vals += _node_values(item) or []
+            elif item.isReal() or item.isInt():
+                vals.append(float(item.real()))
+            else:
+                return None
+        return vals
+    if node.isReal() or node.isInt():
+        return [float(node.real())]
+    return None
+
+
+def _first(fs: Any, keys: tuple[str, ...]) -> tuple[str | None, list[float] | None]:
+    for k in keys:
+        v = _node_values(fs.getNode(k))
+        if v is not None:
+            return k, v
+    return None, None
+
+
+def _number(fs: Any, key: str) -> float | None:
+    n = fs.getNode(key)
+    if n.empty() or n.isNone() or not (n.isReal() or n.isInt()):
+        return None
+    return float(n.real())
+
+
+def load_calibration(path: str | os.PathLike) -> CameraCalibration:
+    """Read an OpenCV FileStorage (``.yaml``/``.yml``/``.xml``/``.json``) or ROS ``camera_info`` YAML file.
+
+    Raises
+    ------
+    LoomingError
+        One line: a missing or unreadable file, no camera matrix, a matrix
+        or distortion of the wrong size, a distortion model other than
+        OpenCV's, no image size where none can be guessed.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise LoomingError(f"no such calibration file: {p}")
+    try:
+        fs = cv2.FileStorage(str(p), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_FORMAT_AUTO)
+    except (cv2.error, SystemError) as exc:  # OpenCV's parser raises either
+        cause = exc.__cause__ or exc.__context__ or exc
+        msg = str(cause).strip().splitlines()[-1] if str(cause).strip() else "unreadable"
+        raise LoomingError(f"cannot read calibration {p}: not OpenCV YAML/XML/JSON or ROS camera_info ({msg[:120]})") from None
+    try:
+        if not fs.isOpened():
+            raise LoomingError(f"cannot read calibration {p}: not OpenCV YAML/XML/JSON or ROS camera_info")
+        k_key, k = _first(fs, _K_KEYS)
+        if k is None:
+            raise LoomingError(f"calibration {p} holds no camera matrix (looked for {', '.join(_K_KEYS)})")
+        if len(k) != 9:
+            raise LoomingError(f"calibration {p}: {k_key} has {len(k)} numbers, a camera matrix has 9")
+        _, d = _first(fs, _D_KEYS)
+        model_node = fs.getNode("distortion_model")
+        model = model_node.string() if not model_node.empty() and model_node.isString() else ""
+        if model.lower() not in _MODELS:
+            raise LoomingError(f"calibration {p}: distortion_model {model!r} is not supported (plumb_bob or rational_polynomial)")
+        d = [] if d is None else d
+        if d and len(d) not in _DIST_LENGTHS:
+            raise LoomingError(f"calibration {p}: {len(d)} distortion coefficients (OpenCV takes 4, 5, 8, 12 or 14)")
+        w, h = _number(fs, "image_width"), _number(fs, "image_height")
+        if w is None or h is None:
+            w, h = _number(fs, "width"), _number(fs, "height")
+        if w is None or h is None:
+            for key in ("image_size", "imageSize"):
+                v = _node_values(fs.getNode(key))
+                if v is not None and len(v) == 2:
+                    w, h = v
+                    break
+    finally:
+        fs.release()
+    K = np.array(k, dtype=np.float64).reshape(3, 3)
+    if w is None or h is None or w <= 0 or h <= 0:
+        return CameraCalibration(None, None, K, np.array(d), p.name)  # no size stated: the video's
+    return CameraCalibration(int(w), int(h), K, np.array(d), p.name)

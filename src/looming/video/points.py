@@ -1,0 +1,325 @@
+"""One tracked, measured and re-fixated surface point; the looming map's regions; time-to-contact alarms.
+
+:class:`FixatedPoint` follows one surface point (:class:`FixationTracker`),
+fixates it virtually (:class:`VirtualFixation`, only the crop the window
+needs) and measures looming there with its own method instance.  It does not
+choose points itself: when its point is gone for good it says so
+(:attr:`FixatedPoint.needs_new_point`) and its owner restarts it on a new
+one (:meth:`FixatedPoint.restart`), which begins a new *segment*.
+
+The rule for "gone for good" (:meth:`FixatedPoint.update`):
+
+* the point left the image, or reached its border, or the virtually
+  fixated window (plus margin) leaves the image: at once;
+* any other loss (blur, occlusion, inconsistent motion): after
+  ``reacquire_frames`` frames in which re-acquiring the old point by ORB
+  failed (the old point comes first while it may come back into view).
+
+:func:`choose_points` is the rule for new points in a region (the most
+textured window that fits, :func:`fixation_candidates`); :class:`TtcAlarm`
+raises a warning when a point's time to contact stays below a threshold.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import cv2
+import numpy as np
+
+from ..core.estimator import LoomingEstimator
+from ..core.image import window_bounds
+from ..core.results import LoomingEstimate
+from .calibration import CameraCalibration
+from .context import FrameContext
+from .tracking import FixationTracker, TrackerConfig, TrackStep, fixation_candidates
+from .virtual import VirtualFixation
+
+__all__ = ["PointSettings", "Region", "FixatedPoint", "TtcAlarm", "choose_points", "default_window_px", "largest_window_px", "WINDOW_LEAVES"]
+
+WINDOW_LEAVES = "the virtually fixated window leaves the image"
+#: tracker reasons that mean the point is out of view (re-fixate at once)
+_GONE = ("left the image", "at the image border", "outside the image")
+
+
+def largest_window_px(calibration: CameraCalibration, virtual_fixation: bool = True, margin_px: int = 0) -> int:
+    """The largest window (plus ``margin_px`` a side) that fits the image at the principal point (0 when none)."""
+    cam = calibration.camera
+    pp = cam.principal_point
+
+    def fits(n: int) -> bool:
+        if virtual_fixation:
+            return VirtualFixation(calibration, pp, n + 2 * margin_px + 2).inside(n + 2 * margin_px)
+        return window_bounds(cam.shape, pp, n, margin_px) is not None
+
+    lo, hi = 0, min(cam.width, cam.height)
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if fits(mid):
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
+def default_window_px(width: int, height: int) -> int:
+    """The window that fits a ``width x height`` frame: a third of the shorter side, within 64..200 px
+    (and never more than the shorter side)."""
+    short = min(int(width), int(height))
+    return int(min(short, 200, max(64, round(short / 3))))
+
+
+@dataclass(frozen=True)
+class PointSettings:
+    """What every point of one estimator shares (built by :class:`looming.video.VideoLoomingEstimator`).
+
+    Attributes
+    ----------
+    calibration : CameraCalibration
+        The source camera (ideal when there is no calibration file).
+    window_px : int
+    method : str
+        Method spec (``"robust"``, ``"paper:threshold=0.2"``, ...).
+    options : dict
+        Method options.
+    virtual_fixation : bool
+    tracker : TrackerConfig
+    window_margin_px : int
+        The window plus this margin each side must come from inside the image.
+    crop_px : int
+        Side of the rendered crop of the virtual view.
+    refixate : bool
+        Report a point gone for good (else keep re-acquiring it, today's behaviour).
+    reacquire_frames : int
+        Frames of failed re-acquisition after a loss before the point counts as gone.
+    """
+
+    calibration: CameraCalibration
+    window_px: int
+    method: str
+    options: dict = field(default_factory=dict)
+    virtual_fixation: bool = True
+    tracker: TrackerConfig = TrackerConfig()
+    window_margin_px: int = 0
+    crop_px: int = 300
+    refixate: bool = True
+    reacquire_frames: int = 2
+
+    def fits(self, xy: tuple[float, float], room_px: int = 0) -> bool:
+        """Whether a point at ``xy`` (source pixels) can be measured: its window (plus margin, plus
+        ``room_px`` a side) inside the image."""
+        m = self.window_margin_px + int(room_px)
+        if self.virtual_fixation:
+            return VirtualFixation(self.calibration, xy, self.crop_px).inside(self.window_px + 2 * m)
+        cam = self.calibration.camera
+        ideal = self.calibration.undistort_xy(np.asarray(xy, dtype=np.float64))
+        return window_bounds(cam.shape, (float(ideal[0]), float(ideal[1])), self.window_px, m) is not None
+
+    @property
+    def room_px(self) -> int:
+        """Room a new point needs around its window to drift in before it leaves (a quarter window a side)."""
+        return self.window_px // 4
+
+
+@dataclass(frozen=True)
+class Region:
+    """Where a point looks for a new surface point: window centres within ``half_extent_xy`` of
+    ``center_xy`` (source pixels).
+
+    ``cell`` is the ``(row, column)`` of a ``--grid`` cell (None otherwise).
+    """
+
+    center_xy: tuple[float, float]
+    half_extent_xy: tuple[float, float]
+    cell: tuple[int, int] | None = None
+
+    @staticmethod
+    def holding_windows(x0: float, y0: float, x1: float, y1: float, window_px: int, cell: tuple[int, int] | None = None) -> "Region":
+        """The centres of ``window_px`` windows that lie inside the box ``[x0, x1] x [y0, y1]`` (in a
+        direction where the window is larger than the box: the box's middle line)."""
+        cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
+        return Region((cx, cy), (max((x1 - x0 - window_px) / 2.0, 0.0), max((y1 - y0 - window_px) / 2.0, 0.0)), cell)
+
+
+#: a window whose texture energy (mean squared gradient of the frame normalised to unit variance) is below this is blank
+MIN_TEXTURE_ENERGY = 1e-3
+
+
+def choose_points(ctx: FrameContext, settings: PointSettings, region: Region, count: int = 1, min_spacing_px: float = 0.0) -> list[tuple[float, float]]:
+    """The most textured windows in ``region`` that can be measured (:meth:`PointSettings.fits`), best first.
+
+    The documented rule for every new point: :func:`looming.video.tracking.fixation_candidates`
+    on the frame's texture energy (mean squared gradient over the window),
+    weighted towards the region's centre; blank windows (energy below
+    :data:`MIN_TEXTURE_ENERGY`) are no candidates (none in a blank frame),
+    and a candidate's window must fit with room to drift (a quarter window
+    a side, :attr:`PointSettings.room_px`), so that a new point does not
+    leave at once.
+    """
+    e = ctx.energy(settings.window_px)
+    h, w = e.shape
+
+    def ok(xy: tuple[float, float]) -> bool:
+        if e[min(h - 1, max(0, round(xy[1]))), min(w - 1, max(0, round(xy[0])))] < MIN_TEXTURE_ENERGY:
+            return False
+        return settings.fits(xy, settings.room_px)
+
+    return fixation_candidates(e, settings.window_px, region.center_xy, region.half_extent_xy,
+                               count=count, min_spacing_px=min_spacing_px, accept=ok)
+
+
+class TtcAlarm:
+    """A warning when a time to contact stays below ``threshold_s`` for ``frames`` valid frames.
+
+    Valid frames with ``0 < ttc_s < threshold_s`` count; a valid frame at or
+    above it (or receding) ends the run; invalid frames neither count nor end
+    it; :meth:`reset` (a new segment: another surface point) ends it too.
+    :meth:`update` returns ``(active, fired)``: whether the warning holds in
+    this frame, and whether it began in this frame.
+    """
+
+    def __init__(self, threshold_s: float, frames: int = 3) -> None:
+        self.threshold_s, self.frames = float(threshold_s), int(frames)
+        self.reset()
+
+    def reset(self) -> None:
+        self._run, self._active = 0, False
+
+    def update(self, est: LoomingEstimate) -> tuple[bool, bool]:
+        if not est.valid:
+            return self._active, False
+        if 0.0 < est.ttc_s < self.threshold_s:
+            self._run += 1
+        else:
+            self.reset()
+            return False, False
+        fired = not self._active and self._run >= self.frames
+        self._active = self._active or fired
+        return self._active, fired
+
+
+class FixatedPoint:
+    """One surface point: tracked, virtually fixated and measured with its own method instance.
+
+    Parameters
+    ----------
+    point_id : int
+        0 for the primary point, 1.. for the looming map's.
+    settings : PointSettings
+    start_xy : (float, float)
+        The point in the first frame it sees.
+    segment : int
+        The segment number of its first point (:meth:`restart` counts on from it).
+
+    Notes
+    -----
+    Each estimate's ``extras`` holds ``point_id``, ``segment``,
+    ``fixation_xy`` (source pixels, None while lost), ``window_quad`` (the
+    measuring window's outline in the source frame, (N, 2), None while
+    lost) and ``tracking`` (the :class:`TrackStep` as a dict).
+    """
+
+    def __init__(self, point_id: int, settings: PointSettings, start_xy: tuple[float, float], segment: int = 0) -> None:
+        self.point_id, self.settings = int(point_id), settings
+        cam = settings.calibration.camera
+        if settings.virtual_fixation:
+            measured_in = VirtualFixation(settings.calibration, cam.principal_point, settings.crop_px).crop_camera
+        else:
+            measured_in = cam
+        self.estimator = LoomingEstimator(measured_in, settings.window_px, settings.method, **settings.options)
+        self._plain_maps: tuple[np.ndarray, np.ndarray] | None = None
+        self.segment = int(segment) - 1
+        self.needs_new_point: str | None = None
+        self.last_view: np.ndarray | None = None
+        self._start(start_xy)
+
+    @property
+    def method_name(self) -> str:
+        return self.estimator.method_name
+
+    @property
+    def xy(self) -> tuple[float, float] | None:
+        """The tracked point in the last frame (None while lost)."""
+        return self.tracker.xy
+
+    def _start(self, xy: tuple[float, float]) -> None:
+        self.tracker = FixationTracker(xy, self.settings.tracker)
+        self.segment += 1
+        self._method_live = False
+        self.needs_new_point = None
+        self.estimator.reset()
+
+    def _restart_method(self) -> None:
+        if self._method_live:
+            self.estimator.reset()
+            self._method_live = False
+
+    def restart(self, xy: tuple[float, float], ctx: FrameContext, t_s: float, slant_rate_rad_s: float | None = None, why: str = "") -> LoomingEstimate:
+        """Start a new segment on the point ``xy`` of this frame, and measure this frame there."""
+        self._start(xy)
+        est = self.update(ctx, t_s, slant_rate_rad_s)
+        return replace(est, extras={**est.extras, "refixated": why}) if why else est
+
+    def _invalid(self, t_s: float, reason: str, step: TrackStep | None, xy: Any = None, quad: Any = None) -> LoomingEstimate:
+        return LoomingEstimate.invalid(t_s, reason, self.method_name, extras=self._extras(step, xy, quad))
+
+    def _extras(self, step: TrackStep | None, xy: Any, quad: Any) -> dict[str, Any]:
+        return {
+            "point_id": self.point_id, "segment": self.segment,
+            "fixation_xy": None if xy is None else [float(xy[0]), float(xy[1])],
+            "window_quad": quad, "tracking": step.to_dict() if step is not None else None,
+        }
+
+    def update(self, ctx: FrameContext, t_s: float, slant_rate_rad_s: float | None = None) -> LoomingEstimate:
+        """Track, fixate and measure one frame; sets :attr:`needs_new_point` when the point is gone for good."""
+        st = self.settings
+        self.needs_new_point = None
+        step = self.tracker.update(ctx.track_gray, ctx.features)
+        if not step.valid:
+            self._restart_method()
+            if st.refixate and (any(g in step.reason for g in _GONE) or self.tracker.lost_frames > st.reacquire_frames):
+                self.needs_new_point = step.reason
+            return self._invalid(t_s, step.reason, step)
+        n = st.window_px
+        if st.virtual_fixation:
+            vf = VirtualFixation(st.calibration, step.xy, st.crop_px)
+            quad = vf.window_outline(n)
+            if not vf.inside(n + 2 * st.window_margin_px):
+                self._restart_method()
+                if st.refixate:
+                    self.needs_new_point = WINDOW_LEAVES
+                return self._invalid(t_s, WINDOW_LEAVES, step, step.xy, quad)
+            view = vf.render(ctx.gray_region)
+            self.last_view = view
+            est = self.estimator.update(view, t_s, None, slant_rate_rad_s)
+        else:
+            view, ideal = self._plain_view(ctx, step.xy)
+            quad = self._plain_quad(ideal, n)
+            est = self.estimator.update(view, t_s, ideal, slant_rate_rad_s)
+        self._method_live = True
+        return replace(est, extras={**est.extras, **self._extras(step, step.xy, quad)})
+
+    # -- without virtual fixation: the window at the tracked point, distortion removed from the frame ---
+    def _plain_view(self, ctx: FrameContext, xy: tuple[float, float]) -> tuple[np.ndarray, tuple[float, float]]:
+        cal = self.settings.calibration
+        ideal = cal.undistort_xy(np.asarray(xy, dtype=np.float64))
+        if cal.is_ideal:
+            return ctx.gray_full(), (float(ideal[0]), float(ideal[1]))
+        if self._plain_maps is None:
+            cam = cal.camera
+            self._plain_maps = cv2.initUndistortRectifyMap(cal.K, cal.dist if cal.dist.size else None, None, cam.K, (cam.width, cam.height), cv2.CV_32FC1)
+        view = cv2.remap(ctx.gray_full(), self._plain_maps[0], self._plain_maps[1], cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT_101)
+        return view, (float(ideal[0]), float(ideal[1]))
+
+    def _plain_quad(self, ideal_xy: tuple[float, float], n: int) -> np.ndarray:
+        x, y = ideal_xy
+        h = n / 2.0
+        sq = np.array([[x - h, y - h], [x + h, y - h], [x + h, y + h], [x - h, y + h]])
+        cal = self.settings.calibration
+        if cal.is_ideal:
+            return sq
+        t = np.arange(8)[:, None] / 8.0
+        pts = np.concatenate([sq[i] + t * (sq[(i + 1) % 4] - sq[i]) for i in range(4)])
+        return cal.distort_xy(pts)
+
