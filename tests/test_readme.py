@@ -33,6 +33,11 @@ def test_readme_example_runs(i, tmp_path, monkeypatch, capsys):
         for f in scene.frames():
             vw.write(cv2.cvtColor(to_uint8(f.image), cv2.COLOR_GRAY2BGR))
         vw.release()
+    if "camera.yaml" in code:  # the calibration the example reads: the rendered camera's, as OpenCV writes it
+        fs = cv2.FileStorage("camera.yaml", cv2.FILE_STORAGE_WRITE)
+        fs.write("camera_matrix", FreeCameraScene().camera.K)
+        fs.write("distortion_coefficients", np.zeros((1, 5)))
+        fs.release()
     exec(compile(code, f"README.md python block {i}", "exec"), {"__name__": "__readme__"})
     out = capsys.readouterr().out
     assert out.strip(), "the example printed nothing"
@@ -45,5 +50,7 @@ def test_readme_example_runs(i, tmp_path, monkeypatch, capsys):
         pairs = re.findall(r"L = ([0-9.]+)/s \(true ([0-9.]+)\)", out)
         assert len(pairs) >= 4
         assert all(abs(float(a) / float(b) - 1) < 0.05 for a, b in pairs)
+    elif "update_frame" in code:  # the looming map: most lines hold six measured cells
+        assert sum(line.count("L = ") == 6 for line in out.splitlines()) >= 3
     else:
         assert np.sum(["L = " in line for line in out.splitlines()]) >= 3

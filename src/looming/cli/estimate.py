@@ -130,6 +130,7 @@ def estimate(
     refixate: bool = typer.Option(True, "--refixate/--no-refixate", help="pick a new point when one is lost for good or its window leaves the image"),
     points: int = typer.Option(0, "--points", help="also track N textured points spread over the view (a looming map)"),
     grid: Optional[str] = typer.Option(None, "--grid", help="also track one point per cell of a ROWSxCOLS grid (a looming map), e.g. 3x4"),
+    map_window_px: Optional[int] = typer.Option(None, "--map-window-px", help="window of the looming map's points (default: the window, at most 96)"),
     warn_ttc: Optional[float] = typer.Option(None, "--warn-ttc", help="warn when a point's time to contact stays under this (seconds; frames without --fps)"),
     warn_frames: int = typer.Option(3, "--warn-frames", help="... for this many valid frames"),
     truth: Optional[Path] = typer.Option(None, "--truth", help="truth.json of the sequence (../shared/data/real format): drawn in the plot, compared in the summary"),
@@ -188,7 +189,7 @@ def estimate(
         cam, warning = camera_for(src.width, src.height, focal_px, hfov_deg, calibration, pp)
         try:
             est = VideoLoomingEstimator(cam, window_px, method, fixation=fix, virtual_fixation=virtual, points=points, grid=grid_rc,
-                                        refixate=refixate, warn_ttc_s=warn_ttc, warn_frames=warn_frames)
+                                        refixate=refixate, warn_ttc_s=warn_ttc, warn_frames=warn_frames, map_window_px=map_window_px)
         except LoomingError as exc:
             raise _window_error(exc, window_px) from None
         for w in (warning, "warning: an image sequence states no frame rate and no --fps was given: times count frames "
@@ -215,7 +216,7 @@ def estimate(
     if calibration is not None:
         meta["calibration"] = cal.to_dict()
     if n_map:
-        meta["map"] = {"grid": list(grid_rc)} if grid_rc else {"points": points}
+        meta["map"] = {**({"grid": list(grid_rc)} if grid_rc else {"points": points}), "window_px": est.map_window_px}
     if warn_ttc is not None:
         meta["warn_ttc"] = {"ttc": warn_ttc, "frames": warn_frames, "unit": time_unit}
     total = len(src) if hasattr(src, "__len__") and len(src) else None

@@ -32,6 +32,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -114,18 +115,23 @@ class CameraCalibration:
     def has_distortion(self) -> bool:
         return bool(self.dist.size and np.any(self.dist != 0))
 
-    @property
-    def is_ideal(self) -> bool:
-        """No distortion, square pixels, no skew: the frame itself is the ideal camera's."""
-        return not self.has_distortion and self.K[0, 0] == self.K[1, 1] and self.K[0, 1] == 0
-
-    @property
+    @cached_property
     def camera(self) -> Camera:
         """The ideal pinhole camera the window is measured in: focal ``sqrt(fx fy)``, the same principal point."""
         if self.width is None or self.height is None:
             raise LoomingError("the calibration states no image size: use for_size(width, height) first")
         cx, cy = self.principal_point
         return Camera(self.width, self.height, math.sqrt(self.fx * self.fy), cx, cy)
+
+    @cached_property
+    def ideal_K_inv(self) -> np.ndarray:
+        """Inverse of the ideal camera's matrix (computed once)."""
+        return np.linalg.inv(self.camera.K)
+
+    @cached_property
+    def is_ideal(self) -> bool:
+        """No distortion, square pixels, no skew: the frame itself is the ideal camera's."""
+        return not self.has_distortion and self.K[0, 0] == self.K[1, 1] and self.K[0, 1] == 0
 
     def with_principal_point(self, cx: float, cy: float) -> "CameraCalibration":
         K = self.K.copy()

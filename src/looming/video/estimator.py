@@ -137,6 +137,12 @@ class VideoLoomingEstimator:
         The automatic fixation's probe: its least duration, its most candidates (up to 5 are found), its most frames.
     crop_px : int, optional
         Side of the rendered crop of each virtual view (:func:`looming.video.virtual.default_crop_px`).
+    map_window_px : int, optional
+        The looming map's window (``min(window_px, 96)`` by default: a finer map, and 16 points cost
+        what about 4 of the primary's windows would).
+    map_tracker : TrackerConfig, optional
+        The map points' tracker (by default the primary's with at most 60 corners in a patch of
+        the map window plus 32 px, at least 96, following up to 64 px a frame).
     **options
         Passed to the method.
 
@@ -169,6 +175,8 @@ class VideoLoomingEstimator:
         probe_candidates: int = 5,
         probe_max_frames: int = 15,
         crop_px: int | None = None,
+        map_window_px: int | None = None,
+        map_tracker: TrackerConfig | None = None,
         **options: Any,
     ) -> None:
         if isinstance(camera, CameraCalibration):
@@ -221,8 +229,20 @@ class VideoLoomingEstimator:
             virtual_fixation=self.virtual_fixation, tracker=self.tracker_config, window_margin_px=self.window_margin_px,
             crop_px=crop, refixate=self.refixate, reacquire_frames=check_int("reacquire_frames", reacquire_frames, 0),
         )
-        # one throw-away instance checks the method spec and options now, not at the first frame
+        self.map_window_px = 0
+        self.map_settings = self.settings
+        if self.n_points or self.grid:
+            mw = min(window_px, 96) if map_window_px is None else check_int("map_window_px", map_window_px, 16)
+            if mw > largest:
+                raise LoomingError(f"map_window_px={mw} does not fit in a {cam.width} x {cam.height} image (the largest that fits is {largest})")
+            self.map_window_px = mw
+            mt = map_tracker or replace(self.tracker_config, patch_px=min(self.tracker_config.patch_px, max(96, mw + 32)),
+                                        max_points=min(self.tracker_config.max_points, 60), search_px=min(self.tracker_config.search_px, 64))
+            self.map_settings = replace(self.settings, window_px=mw, crop_px=default_crop_px(mw), tracker=mt)
+        # throw-away instances check the method spec and options now, not at the first frame
         FixatedPoint(0, self.settings, cam.principal_point)
+        if self.map_settings is not self.settings:
+            FixatedPoint(1, self.map_settings, cam.principal_point)
         self.method_name = name
         self.reset()
 
@@ -294,7 +314,7 @@ class VideoLoomingEstimator:
 
     # -- the primary point -----------------------------------------------------
     def _new_point(self, pid: int, xy: tuple[float, float], segment: int) -> FixatedPoint:
-        return FixatedPoint(pid, self.settings, xy, segment)
+        return FixatedPoint(pid, self.settings if pid == 0 else self.map_settings, xy, segment)
 
     def probe_starts(self, ctx: FrameContext) -> list[tuple[float, float]]:
         """The automatic fixation's candidates in this frame, most textured first (module docstring)."""
@@ -378,8 +398,8 @@ class VideoLoomingEstimator:
                 for c in range(cols):
                     # windows inside the cell where they fit (a window across a depth edge mixes two loomings)
                     reg = Region.holding_windows(c * w / cols - 0.5, r * h / rows - 0.5, (c + 1) * w / cols - 0.5, (r + 1) * h / rows - 0.5,
-                                                 self.window_px, (r, c))
-                    best = choose_points(ctx, self.settings, reg)
+                                                 self.map_window_px, (r, c))
+                    best = choose_points(ctx, self.map_settings, reg)
                     out.append((best[0] if best else None, reg))
             return out
         return [(xy, reg) for xy, reg in self.spread_points(ctx, self.n_points)]
@@ -387,9 +407,9 @@ class VideoLoomingEstimator:
     def spread_points(self, ctx: FrameContext, n: int) -> list[tuple[tuple[float, float], Region]]:
         """``n`` textured points spread over the view, each with the region it is re-fixated in.
 
-        The rule: candidates are the measurable windows at least a quarter
-        window apart (:func:`looming.video.points.choose_points` over the whole
-        frame) whose texture energy is at least half the median candidate's;
+        The rule: candidates are the measurable windows on a grid of a quarter
+        window over the whole frame (:func:`looming.video.points.choose_points`)
+        whose texture energy is at least half the median candidate's;
         the most textured comes first, then each next is the candidate
         farthest from those already chosen (so they spread like a grid).  A
         point's region is the box around it out to half the distance to its
@@ -398,10 +418,11 @@ class VideoLoomingEstimator:
         cam = self.camera
         w, h = cam.width, cam.height
         whole = Region(((w - 1) / 2.0, (h - 1) / 2.0), (w / 2.0, h / 2.0))
-        cands = choose_points(ctx, self.settings, whole, count=4096, min_spacing_px=self.window_px / 4.0)
+        n_px = self.map_window_px
+        cands = choose_points(ctx, self.map_settings, whole, count=4096, min_spacing_px=n_px / 4.0, step_px=max(2, n_px // 4))
         if not cands:
             return []
-        e = ctx.energy(self.window_px)
+        e = ctx.energy(n_px)
         en = np.array([e[min(h - 1, max(0, round(y))), min(w - 1, max(0, round(x)))] for x, y in cands])
         keep = [c for c, v in zip(cands, en) if v >= 0.5 * float(np.median(en))]
         chosen = [keep[0]]
@@ -411,7 +432,7 @@ class VideoLoomingEstimator:
         out = []
         for xy in chosen:
             near = min((math.dist(xy, q) for q in chosen if q is not xy), default=max(w, h))
-            half = max(near / 2.0, self.window_px / 8.0)
+            half = max(near / 2.0, n_px / 8.0)
             out.append((xy, Region(xy, (half, half))))
         return out
 
@@ -423,7 +444,7 @@ class VideoLoomingEstimator:
         p, reg = self._map[i]
         pid = i + 1
         if p is None:  # nothing measurable in its region yet
-            best = choose_points(ctx, self.settings, reg)
+            best = choose_points(ctx, self.map_settings, reg)
             if not best:
                 return LoomingEstimate.invalid(t_s, "no textured window that fits in its region", self.method_name,
                                                extras={"point_id": pid, "segment": 0, "fixation_xy": None, "window_quad": None, "cell": reg.cell})
@@ -431,7 +452,7 @@ class VideoLoomingEstimator:
             self._map[i] = (p, reg)
         est = p.update(ctx, t_s, rate)
         if p.needs_new_point is not None and self.refixate:
-            best = choose_points(ctx, self.settings, reg)
+            best = choose_points(ctx, self.map_settings, reg)
             if best:
                 est = p.restart(best[0], ctx, t_s, rate, why=p.needs_new_point)
         return replace(est, extras={**est.extras, "cell": reg.cell})

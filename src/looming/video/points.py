@@ -146,7 +146,9 @@ class Region:
 MIN_TEXTURE_ENERGY = 1e-3
 
 
-def choose_points(ctx: FrameContext, settings: PointSettings, region: Region, count: int = 1, min_spacing_px: float = 0.0) -> list[tuple[float, float]]:
+def choose_points(
+    ctx: FrameContext, settings: PointSettings, region: Region, count: int = 1, min_spacing_px: float = 0.0, step_px: int | None = None
+) -> list[tuple[float, float]]:
     """The most textured windows in ``region`` that can be measured (:meth:`PointSettings.fits`), best first.
 
     The documented rule for every new point: :func:`looming.video.tracking.fixation_candidates`
@@ -166,7 +168,7 @@ def choose_points(ctx: FrameContext, settings: PointSettings, region: Region, co
         return settings.fits(xy, settings.room_px)
 
     return fixation_candidates(e, settings.window_px, region.center_xy, region.half_extent_xy,
-                               count=count, min_spacing_px=min_spacing_px, accept=ok)
+                               count=count, min_spacing_px=min_spacing_px, accept=ok, step_px=step_px)
 
 
 class TtcAlarm:

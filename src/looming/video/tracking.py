@@ -457,10 +457,11 @@ def fixation_candidates(
     count: int = 1,
     min_spacing_px: float = 0.0,
     accept: Callable[[tuple[float, float]], bool] | None = None,
+    step_px: int | None = None,
 ) -> list[tuple[float, float]]:
     """The best-scoring window centres in a box around ``center_xy``, best first.
 
-    Candidates lie on a grid of step ``window_px / 8`` through ``center_xy``,
+    Candidates lie on a grid of step ``step_px`` (``window_px / 8`` by default) through ``center_xy``,
     within ``half_extent_xy`` of it, with the window inside the image (and
     ``accept(xy)`` true when given).  A candidate's score is its
     :func:`texture_energy` times ``1 - 0.5 min(d^2, 2) / 2``, with ``d`` the
@@ -473,7 +474,7 @@ def fixation_candidates(
     cx, cy = float(center_xy[0]), float(center_xy[1])
     rx, ry = max(float(half_extent_xy[0]), 0.0), max(float(half_extent_xy[1]), 0.0)
     half = window_px / 2.0
-    step = max(2, window_px // 8)
+    step = max(2, window_px // 8 if step_px is None else int(step_px))
     xs = cx + step * np.arange(-int(rx // step), int(rx // step) + 1)
     ys = cy + step * np.arange(-int(ry // step), int(ry // step) + 1)
     xs = xs[(xs >= half - 0.5) & (xs <= w - half - 0.5)]

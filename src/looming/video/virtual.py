@@ -137,13 +137,18 @@ class VirtualFixation:
         c = (s - 1) / 2.0
         self.crop_camera = Camera(s, s, cam.focal_px, c, c)
         self.fixation_xy = (c, c)
-        self._crop_from_ideal = self.crop_camera.K @ self.R @ np.linalg.inv(cam.K)
+        Kc = self.crop_camera.K
+        self._crop_from_ideal = Kc @ self.R @ calibration.ideal_K_inv
+        # its inverse, K R^T Kc^-1 (R is a rotation; Kc^-1 is written out)
+        f = cam.focal_px
+        Kc_inv = np.array([[1.0 / f, 0.0, -c / f], [0.0, 1.0 / f, -c / f], [0.0, 0.0, 1.0]])
+        self._ideal_from_crop = cam.K @ self.R.T @ Kc_inv
         self.homography = self._crop_from_ideal if calibration.is_ideal else None
 
     def source_xy(self, crop_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Crop pixels (N, 2) -> source pixels (N, 2), and whether each comes from in front of the camera."""
         p = np.asarray(crop_xy, dtype=np.float64).reshape(-1, 2)
-        hp = np.linalg.inv(self._crop_from_ideal) @ np.vstack([p.T, np.ones(len(p))])
+        hp = self._ideal_from_crop @ np.vstack([p.T, np.ones(len(p))])
         front = hp[2] > 1e-12
         ideal = (hp[:2] / np.where(front, hp[2], 1.0)).T
         if not self.calibration.is_ideal:

@@ -119,9 +119,13 @@ def display_bgr(image: np.ndarray) -> np.ndarray:
 
 
 def _fmt_ttc(ttc_s: float, unit: str = "s") -> str:
+    """A time to contact for the overlay: ``--`` when there is none, ``>100 s`` when far off."""
+    u = "s" if unit == "s" else "frames"
     if not math.isfinite(ttc_s):
         return "--"
-    return f"{ttc_s:.1f} s" if unit == "s" else f"{ttc_s:.0f} frames"
+    if ttc_s >= 100.0:
+        return f">100 {u}"
+    return f"{ttc_s:.1f} {u}" if unit == "s" else f"{ttc_s:.0f} {u}"
 
 
 #: the colour scale of time to contact: (ttc_s, BGR) stops, log-interpolated; red is near
@@ -196,7 +200,7 @@ def _colour_bar(out: np.ndarray, k: float, scale_s: float, unit: str) -> None:
     h, w = out.shape[:2]
     fs = 0.35 * k
     ticks = [t * scale_s for t, _ in _TTC_STOPS]
-    labels = [f"{t:g}" for t in ticks]
+    labels = [f"{t:.2g}" for t in ticks]
     lab_w = max(text_width_px(t, fs) for t in labels)
     bar_w = max(4 * lab_w + 8, int(120 * k))
     bar_w = min(bar_w, w - 16)
