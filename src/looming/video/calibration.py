@@ -129,6 +129,12 @@ class CameraCalibration:
         return np.linalg.inv(self.camera.K)
 
     @cached_property
+    def undistort_maps(self) -> tuple[np.ndarray, np.ndarray]:
+        """Maps from the ideal camera's pixels to the frame's (``cv2.initUndistortRectifyMap``, made once)."""
+        cam = self.camera
+        return cv2.initUndistortRectifyMap(self.K, self.dist if self.dist.size else None, None, cam.K, (cam.width, cam.height), cv2.CV_32FC1)
+
+    @cached_property
     def is_ideal(self) -> bool:
         """No distortion, square pixels, no skew: the frame itself is the ideal camera's."""
         return not self.has_distortion and self.K[0, 0] == self.K[1, 1] and self.K[0, 1] == 0

@@ -15,6 +15,7 @@ import cv2
 import numpy as np
 
 from ..core.image import check_frame, to_gray_float
+from .calibration import CameraCalibration
 from .tracking import TrackerConfig, frame_features, texture_energy
 
 __all__ = ["FrameContext"]
@@ -54,6 +55,7 @@ class FrameContext:
         self._full: np.ndarray | None = self.track_gray if self.track_gray.dtype == np.float32 else None
         self._features: tuple | None = None
         self._energy: dict[int, np.ndarray] = {}
+        self._undistorted: tuple[int, np.ndarray] | None = None
 
     def gray_region(self, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
         """Float32 grey (0..1, :func:`looming.core.image.to_gray_float`) of the rectangle, clipped to the frame.
@@ -74,6 +76,14 @@ class FrameContext:
             if np.shares_memory(self._full, self.image):
                 self._full = self._full.copy()
         return self._full
+
+    def undistorted_full(self, calibration: CameraCalibration) -> np.ndarray:
+        """The whole frame as the ideal camera of ``calibration`` sees it (lens distortion removed; converted once)."""
+        key = id(calibration)
+        if self._undistorted is None or self._undistorted[0] != key:
+            maps = calibration.undistort_maps
+            self._undistorted = (key, cv2.remap(self.gray_full(), maps[0], maps[1], cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT_101))
+        return self._undistorted[1]
 
     def features(self) -> tuple:
         """ORB features of the whole frame for re-acquisition (computed at the first call)."""

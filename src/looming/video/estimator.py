@@ -437,8 +437,8 @@ class VideoLoomingEstimator:
         return out
 
     def _start_map(self, ctx: FrameContext) -> None:
-        self._map_started = True
         self._map = [(None if xy is None else self._new_point(i + 1, xy, 0), reg) for i, (xy, reg) in enumerate(self._map_regions(ctx))]
+        self._map_started = bool(self._map)  # spread points in a blank frame: none yet, try again in the next
 
     def _update_map_point(self, i: int, ctx: FrameContext, t_s: float, rate: float | None) -> LoomingEstimate:
         p, reg = self._map[i]

@@ -25,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-import cv2
 import numpy as np
 
 from ..core.estimator import LoomingEstimator
@@ -230,7 +229,6 @@ class FixatedPoint:
         else:
             measured_in = cam
         self.estimator = LoomingEstimator(measured_in, settings.window_px, settings.method, **settings.options)
-        self._plain_maps: tuple[np.ndarray, np.ndarray] | None = None
         self.segment = int(segment) - 1
         self.needs_new_point: str | None = None
         self.last_view: np.ndarray | None = None
@@ -306,12 +304,7 @@ class FixatedPoint:
     def _plain_view(self, ctx: FrameContext, xy: tuple[float, float]) -> tuple[np.ndarray, tuple[float, float]]:
         cal = self.settings.calibration
         ideal = cal.undistort_xy(np.asarray(xy, dtype=np.float64))
-        if cal.is_ideal:
-            return ctx.gray_full(), (float(ideal[0]), float(ideal[1]))
-        if self._plain_maps is None:
-            cam = cal.camera
-            self._plain_maps = cv2.initUndistortRectifyMap(cal.K, cal.dist if cal.dist.size else None, None, cam.K, (cam.width, cam.height), cv2.CV_32FC1)
-        view = cv2.remap(ctx.gray_full(), self._plain_maps[0], self._plain_maps[1], cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT_101)
+        view = ctx.gray_full() if cal.is_ideal else ctx.undistorted_full(cal)
         return view, (float(ideal[0]), float(ideal[1]))
 
     def _plain_quad(self, ideal_xy: tuple[float, float], n: int) -> np.ndarray:
