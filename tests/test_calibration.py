@@ -94,7 +94,7 @@ def test_bad_calibration_files(tmp_path):
 # -- a distorted rendering ---------------------------------------------------------
 CAM = Camera(240, 180, 220.0)
 LENS = (-0.3, 0.08, 0.0, 0.0, 0.0)
-MOTION = dict(texture="gravel", camera=CAM, yaw_deg=14.0, heading_deg=4.0, start_mm=1000.0, step_mm=45.0, end_mm=550.0, supersample=2)
+MOTION = dict(texture="gravel", camera=CAM, yaw_deg=14.0, heading_deg=4.0, start_mm=1000.0, step_mm=45.0, end_mm=550.0, supersample=1)
 
 
 @pytest.fixture(scope="module")
@@ -125,11 +125,11 @@ def test_distorted_rendering_gives_the_undistorted_result(lens_frames):
     truth = np.array([f.looming_true_per_s for f in pinhole])
     d_cal = np.abs(cal[1:] - ref[1:]) / ref[1:]
     d_raw = np.abs(raw[1:] - ref[1:]) / ref[1:]
-    # measured: through the calibration within 0.25 % (median) and 1.6 % (worst) of the pinhole's series;
-    # ignoring the lens 2.2 % and 4.8 %
+    # measured: through the calibration within 0.24 % (median) and 1.6 % (worst) of the pinhole's series;
+    # ignoring the lens 2.4 % and 6.2 %
     assert np.median(d_cal) < 0.005 and d_cal.max() < 0.025
     assert np.median(d_raw) > 4 * np.median(d_cal)
-    # against the truth: 0.58 % through the calibration, 0.54 % for the pinhole
+    # against the truth: 0.58 % through the calibration, 0.71 % for the pinhole
     err = lambda s: np.median(np.abs(s[1:] - truth[1:]) / truth[1:])  # noqa: E731
     assert err(cal) < err(ref) + 0.005
 

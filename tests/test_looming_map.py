@@ -20,7 +20,7 @@ from looming.video import VideoLoomingEstimator, choose_fixation, display_bgr, d
 CAM = Camera(240, 180, 220.0)
 #: gravel at 600 mm on the left (at 0.6 of its contrast), at 1200 mm on the right (the more textured); 10 mm per
 #: frame at 10 frames per second: times to contact on the axis 6.0 -> 4.0 s (near) and 12 -> 10 s (far)
-SCENE = TwoPlaneScene(near_contrast=0.6, camera=CAM)
+SCENE = TwoPlaneScene(near_contrast=0.6, camera=CAM, supersample=1)
 WARN_S = 8.0
 
 
@@ -56,7 +56,7 @@ def test_the_map_ranks_the_two_planes(grid_run, planes):
     assert np.mean(ranked) >= 0.95
     near = [_rel_err(r.points[0], f) for r, f in zip(results, planes) if r.points[0].valid]
     far = [_rel_err(r.points[1], f) for r, f in zip(results, planes) if r.points[1].valid]
-    # measured: near 2.8 %, far 12.5 % low; the far point reads as low on a whole plane at that range and
+    # measured: near 1.7 %, far 11 % low; the far point reads as low on a whole plane at that range and
     # pixel (16 % there, 1.6 % on the axis): the method's spread from patch to patch with a 64 px window
     assert np.median(near) < 0.05 and np.median(far) < 0.2
 
@@ -78,7 +78,7 @@ def test_auto_fixation_prefers_the_point_coming_closest(planes):
     out = [est.update(f.image, f.t_s) for f in planes]
     assert all(_near(e) for e in out[3:])  # by looming: the near one, from the end of the probe on
     errs = [_rel_err(e, f) for e, f in zip(out[3:], planes[3:]) if e.valid]
-    assert len(errs) >= len(out) - 4 and np.median(errs) < 0.05  # measured 2.3 %
+    assert len(errs) >= len(out) - 4 and np.median(errs) < 0.05  # measured 1.7 %
 
 
 def test_points_spread_over_the_view(planes):
@@ -101,14 +101,32 @@ def test_overlay_tints_the_grid_by_time_to_contact(grid_run, planes):
     assert left < right - 10
 
 
+def _truth_file(path, planes) -> None:
+    """A truth.json (../shared/data/real format) of four surface points of the near plane, as a user would label them."""
+    pts = []
+    for k, (x0, y0) in enumerate([(60.0, 60.0), (90.0, 60.0), (60.0, 120.0), (90.0, 120.0)]):
+        uv, L = [], []
+        for f in planes:  # the camera moves along the axis: the point moves out from the centre as Z0 / Z
+            s = SCENE.near_mm / f.near_range_mm
+            xy = (CAM.cx + (x0 - CAM.cx) * s, CAM.cy + (y0 - CAM.cy) * s)
+            uv.append(list(xy))
+            L.append(SCENE.looming_at_pixel(f.t_s, xy))
+        pts.append({"id": k, "uv_frame0": [x0, y0], "uv": uv, "looming_per_s": L, "range_m": [None] * len(planes)})
+    path.write_text(json.dumps({"fps": 10.0, "timestamps_s": [f.t_s for f in planes], "width": CAM.width, "height": CAM.height,
+                                "focal_px": [220.0, 220.0], "principal_point_px": [CAM.cx, CAM.cy], "points": pts}))
+
+
 def test_cli_map_csv_json_and_jsonl(planes, tmp_path, capsys):
+    planes = planes[:10]
     d = tmp_path / "frames"
     d.mkdir()
     for f in planes:
         cv2.imwrite(str(d / f"{f.index:03d}.png"), to_uint8(f.image))
+    _truth_file(tmp_path / "truth.json", planes)
     out = tmp_path / "out"
     args = ["estimate", str(d), "--fps", "10", "--focal-px", "220", "--grid", "1x2", "--warn-ttc", str(WARN_S), "--no-progress",
-            "--csv", str(out / "m.csv"), "--json-out", str(out / "m.json"), "--overlay", str(out / "m.mp4"), "--plot", str(out / "m.png")]
+            "--csv", str(out / "m.csv"), "--json-out", str(out / "m.json"), "--overlay", str(out / "m.mp4"), "--plot", str(out / "m.png"),
+            "--truth", str(tmp_path / "truth.json")]
     assert main([*args, "--jsonl"]) == 0
     stdout, stderr = capsys.readouterr()
     lines = stdout.splitlines()
@@ -121,6 +139,8 @@ def test_cli_map_csv_json_and_jsonl(planes, tmp_path, capsys):
     warns = doc["summary"]["warnings"]
     assert warns and all(w["fixation_xy"][0] < CAM.cx and {"index", "t_s", "point", "ttc_s"} <= set(w) for w in warns)
     assert [p["id"] for p in doc["summary"]["points"]] == [1, 2]
+    truth = doc["summary"]["truth"]  # the primary (on the near plane) against the labelled point within half a window
+    assert truth["frames_compared"] >= 7 and truth["median_rel_error_approaching"] < 0.05
     near, far = doc["summary"]["points"]
     assert near["min_ttc_s"] < WARN_S < far["min_ttc_s"]
     rows = list(csv.DictReader((out / "m.csv").open()))
