@@ -275,20 +275,24 @@ def looming_from_range_fn(range_fn: Callable[[float], float], t_s: float, eps_s:
 
 
 def rotation_fixating(camera: Camera, xy: tuple[float, float]) -> np.ndarray:
-    """Rotation ``R`` (3 x 3) that turns the ray through pixel ``xy`` onto the optical axis.
+    r"""Rotation ``R`` (3 x 3) that turns the ray through pixel ``xy`` onto the optical axis.
 
     The smallest such rotation (about the axis ``d x z``), so that the virtual
     camera does not roll.  ``R`` maps camera-frame vectors to the turned
-    camera's frame: ``R @ ray_cam(xy) = (0, 0, 1)``.
+    camera's frame: ``R @ ray_cam(xy) = (0, 0, 1)``.  In closed form (Rodrigues
+    with the axis ``(d_y, -d_x, 0) / sin(theta)``, ``cos(theta) = d_z``, and
+    ``(1 - cos) / sin^2 = 1 / (1 + cos)``):
+
+    .. math::
+        R = \begin{pmatrix} 1 - d_x^2/(1+d_z) & -d_x d_y/(1+d_z) & -d_x \\
+            -d_x d_y/(1+d_z) & 1 - d_y^2/(1+d_z) & -d_y \\ d_x & d_y & d_z \end{pmatrix}
     """
-    d = camera.ray_cam(xy)
-    z = np.array([0.0, 0.0, 1.0])
-    axis = np.cross(d, z)
-    s = float(np.linalg.norm(axis))
-    c = float(d @ z)
-    if s < 1e-12:
-        return np.eye(3)
-    return rotation_about_axis(axis / s, math.atan2(s, c))
+    x = (float(xy[0]) - camera.cx) / camera.focal_px
+    y = (float(xy[1]) - camera.cy) / camera.focal_px
+    n = math.sqrt(x * x + y * y + 1.0)
+    dx, dy, dz = x / n, y / n, 1.0 / n
+    k = 1.0 / (1.0 + dz)
+    return np.array([[1.0 - dx * dx * k, -dx * dy * k, -dx], [-dx * dy * k, 1.0 - dy * dy * k, -dy], [dx, dy, dz]])
 
 
 def undistort_pixels(points_px: np.ndarray, K: np.ndarray, dist: np.ndarray, P: np.ndarray | None = None) -> np.ndarray:

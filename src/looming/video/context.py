@@ -92,8 +92,20 @@ class FrameContext:
         return self._features
 
     def energy(self, window_px: int) -> np.ndarray:
-        """:func:`looming.video.tracking.texture_energy` of the frame for windows of ``window_px`` (computed once)."""
+        """:func:`looming.video.tracking.texture_energy` of the frame for windows of ``window_px`` (computed once).
+
+        A frame of 640 px or more across (and a window of 32 px or more) is
+        measured at half resolution (``cv2.pyrDown``) and the map brought back
+        to the frame's size: choosing where to fixate needs no finer map, and it
+        costs a quarter.
+        """
         e = self._energy.get(int(window_px))
         if e is None:
-            e = self._energy[int(window_px)] = texture_energy(self.track_gray, int(window_px))
+            h, w = self.shape
+            if w >= 640 and window_px >= 32:
+                half = texture_energy(cv2.pyrDown(self.track_gray), max(1, int(window_px) // 2))
+                e = cv2.resize(half, (w, h), interpolation=cv2.INTER_LINEAR)
+            else:
+                e = texture_energy(self.track_gray, int(window_px))
+            self._energy[int(window_px)] = e
         return e

@@ -284,8 +284,10 @@ class FixatedPoint:
         n = st.window_px
         if st.virtual_fixation:
             vf = VirtualFixation(st.calibration, step.xy, st.crop_px)
-            quad = vf.window_outline(n)
-            if not vf.inside(n + 2 * st.window_margin_px):
+            quad, inside = vf.outline_inside(n)
+            if st.window_margin_px:
+                inside = vf.inside(n + 2 * st.window_margin_px)
+            if not inside:
                 self._restart_method()
                 if st.refixate:
                     self.needs_new_point = WINDOW_LEAVES

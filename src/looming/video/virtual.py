@@ -162,10 +162,14 @@ class VirtualFixation:
 
     def inside(self, side_px: float) -> bool:
         """Whether the ``side_px`` square at the crop's centre comes from inside the source image."""
+        return self.outline_inside(side_px)[1]
+
+    def outline_inside(self, side_px: float) -> tuple[np.ndarray, bool]:
+        """:meth:`window_outline` and :meth:`inside` of one square at once."""
         src, front = self.source_xy(self._square(side_px))
         w, h = self.calibration.width, self.calibration.height
         x, y = src[:, 0], src[:, 1]
-        return bool(np.all(front) and np.all((x >= -0.5) & (x <= w - 0.5) & (y >= -0.5) & (y <= h - 0.5)))
+        return src, bool(np.all(front) and np.all((x >= -0.5) & (x <= w - 0.5) & (y >= -0.5) & (y <= h - 0.5)))
 
     def _square(self, side_px: float) -> np.ndarray:
         half = side_px / 2.0
