@@ -24,6 +24,13 @@ and the machine's load), then prints a markdown summary.  The sections:
     the free-camera benchmark (``benchmarks/video_free_camera.py``), its
     figure, and the overlay still and plot of ``looming estimate`` on a
     rendered video.
+``video_map``
+    ``looming estimate`` with a looming map, warnings and ``--truth`` on the
+    real clip ``../shared/data/real/kitti_leadcar`` (read from there, never
+    copied; skipped when absent): the overlay's frame 30 and the plot.
+``speed``
+    ``benchmarks/estimate_speed.py`` (1280 x 720: decoding alone, one point,
+    16 points, the method's cost).
 ``sim``
     the closed-loop figures and the benchmark table
     (``benchmarks/sim_benchmark.py``; ``--sim-episodes`` per row).
@@ -47,7 +54,11 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 IMG = ROOT / "docs" / "img"
-SECTIONS = ("paper", "robust", "bench", "video", "sim")
+SECTIONS = ("paper", "robust", "bench", "video", "video_map", "speed", "sim")
+#: the real clip of the looming-map figure (CC BY-NC-SA 3.0: read from the shared folder, never copied here)
+KITTI = ROOT.parent / "shared" / "data" / "real" / "kitti_leadcar"
+#: its options: the lead car's rear as the primary point, a 2 x 4 map, warnings under 4 s
+KITTI_OPTIONS = ["--fixation", "630,250", "--window-px", "110", "--grid", "2x4", "--warn-ttc", "4"]
 
 
 def _machine() -> dict:
@@ -177,6 +188,40 @@ def video_section() -> dict:
     return out
 
 
+def video_map_section() -> dict:
+    """The looming map on the real clip, with its truth: overlay frame 30 and the plot."""
+    if not (KITTI / "truth.json").is_file():
+        return {"skipped": f"{KITTI} is absent"}
+    import cv2
+
+    truth = json.loads((KITTI / "truth.json").read_text())
+    (fx, _), (cx, cy) = truth["focal_px"], truth["principal_point_px"]
+    with tempfile.TemporaryDirectory() as tmp:
+        ov, plot, js = (Path(tmp) / n for n in ("overlay.mp4", "plot.png", "out.json"))
+        opts = ["--fps", f"{truth['fps']:g}", "--focal-px", f"{fx:g}", "--principal-point", f"{cx:g},{cy:g}", *KITTI_OPTIONS]
+        cmd = [sys.executable, "-m", "looming", "estimate", str(KITTI / "frames"), *opts, "--truth", str(KITTI / "truth.json"),
+               "--overlay", str(ov), "--plot", str(plot), "--json-out", str(js), "--no-progress"]
+        run = subprocess.run(cmd, check=True, capture_output=True, text=True)
+        cap = cv2.VideoCapture(str(ov))
+        cap.set(cv2.CAP_PROP_POS_FRAMES, 30)
+        ok, frame = cap.read()
+        cap.release()
+        if ok:
+            cv2.imwrite(str(IMG / "video_map_kitti.png"), frame, [cv2.IMWRITE_PNG_COMPRESSION, 9])
+        (IMG / "video_map_kitti_plot.png").write_bytes(plot.read_bytes())
+        summary = json.loads(js.read_text())["summary"]
+    shown = ["looming", "estimate", "../shared/data/real/kitti_leadcar/frames", *opts, "--truth", "../shared/data/real/kitti_leadcar/truth.json",
+             "--overlay", "overlay.mp4", "--plot", "plot.png", "--json-out", "out.json"]
+    return {"command": " ".join(shown), "line": run.stdout.strip(), "summary": summary}
+
+
+def speed_section() -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        js = Path(tmp) / "speed.json"
+        run = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "estimate_speed.py"), "--json", str(js)], check=True, capture_output=True, text=True)
+        return {"table": run.stdout, **json.loads(js.read_text())}
+
+
 def sim_section(episodes: int) -> dict:
     import dataclasses
 
@@ -212,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.time()
         print(f"== {sec}", file=sys.stderr, flush=True)
         fn = {"paper": paper_section, "robust": robust_section, "bench": bench_section, "video": video_section,
-              "sim": lambda: sim_section(args.sim_episodes)}[sec]
+              "video_map": video_map_section, "speed": speed_section, "sim": lambda: sim_section(args.sim_episodes)}[sec]
         doc[sec] = {**fn(), "made_by": f"benchmarks/docs_figures.py --only {sec}" + (f" --sim-episodes {args.sim_episodes}" if sec == "sim" else ""),
                     "seconds": round(time.time() - t0, 1), "machine": _machine(), "date": time.strftime("%Y-%m-%d")}
         from looming.core.io import atomic_write_json

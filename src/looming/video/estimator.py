@@ -23,7 +23,9 @@ the image, its window leaves the image, or re-acquiring it failed for
 a new point is chosen in the same frame and a new *segment* begins: for
 the primary by the automatic rule above (a new probe), for a map point the
 most textured window in its own region (inside its grid cell where the
-window fits, or within the spacing around where it started).  ``refixate=False`` keeps the point and
+window fits, or within the spacing around where it started).  A grid point
+that leaves its cell is re-fixated in it too, so that each cell of the map
+shows its own surface.  ``refixate=False`` keeps the point and
 keeps trying to re-acquire it, as before.
 
 **Warnings** (``warn_ttc_s``): a point whose time to contact stays below
@@ -451,8 +453,11 @@ class VideoLoomingEstimator:
             p = self._new_point(pid, best[0], 0)
             self._map[i] = (p, reg)
         est = p.update(ctx, t_s, rate)
-        if p.needs_new_point is not None and self.refixate:
+        why = p.needs_new_point
+        if why is None and self.refixate and not reg.holds(p.xy):
+            why = "left its grid cell"  # the cell's colour is its own point's
+        if why is not None and self.refixate:
             best = choose_points(ctx, self.map_settings, reg)
             if best:
-                est = p.restart(best[0], ctx, t_s, rate, why=p.needs_new_point)
+                est = p.restart(best[0], ctx, t_s, rate, why=why)
         return replace(est, extras={**est.extras, "cell": reg.cell})

@@ -120,13 +120,14 @@ def write_plot(
         lo, hi = np.percentile(valid_L, [1, 99])
         pad = 0.15 * max(hi - lo, 1e-3)
         a1.set_ylim(min(lo - pad, 0.0 - pad), hi + pad)
-    lim = ttc_axis_limits(ttc)
+    evs = warning_events(records) if warn_ttc_s is not None else []
+    marks = [e["ttc_s"] for e in evs if e["ttc_s"] is not None] + ([warn_ttc_s] if warn_ttc_s is not None else [])
+    lim = ttc_axis_limits(np.concatenate([ttc, np.array(marks, dtype=float)]) if marks else ttc)
     a2.set_yscale("log")
     if lim is not None:
         a2.set_ylim(*lim)
     if warn_ttc_s is not None:
         a2.axhline(warn_ttc_s, color="tab:red", lw=0.8, ls="--", label=f"warning under {warn_ttc_s:g} {unit}")
-        evs = warning_events(records)
         for e in evs:
             if e["ttc_s"] is not None:
                 a2.plot([e["t_s"]], [e["ttc_s"]], "v", color="tab:red", ms=6, label="warning" if e is evs[0] else None)

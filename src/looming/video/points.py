@@ -126,19 +126,29 @@ class Region:
     """Where a point looks for a new surface point: window centres within ``half_extent_xy`` of
     ``center_xy`` (source pixels).
 
-    ``cell`` is the ``(row, column)`` of a ``--grid`` cell (None otherwise).
+    ``cell`` is the ``(row, column)`` of a ``--grid`` cell and ``box`` its
+    rectangle ``(x0, y0, x1, y1)``: a grid point that leaves its cell is
+    re-fixated in it (None otherwise).
     """
 
     center_xy: tuple[float, float]
     half_extent_xy: tuple[float, float]
     cell: tuple[int, int] | None = None
+    box: tuple[float, float, float, float] | None = None
+
+    def holds(self, xy: tuple[float, float] | None) -> bool:
+        """Whether ``xy`` lies in :attr:`box` (always, without one)."""
+        if self.box is None or xy is None:
+            return True
+        x0, y0, x1, y1 = self.box
+        return x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1
 
     @staticmethod
     def holding_windows(x0: float, y0: float, x1: float, y1: float, window_px: int, cell: tuple[int, int] | None = None) -> "Region":
         """The centres of ``window_px`` windows that lie inside the box ``[x0, x1] x [y0, y1]`` (in a
         direction where the window is larger than the box: the box's middle line)."""
         cx, cy = (x0 + x1) / 2.0, (y0 + y1) / 2.0
-        return Region((cx, cy), (max((x1 - x0 - window_px) / 2.0, 0.0), max((y1 - y0 - window_px) / 2.0, 0.0)), cell)
+        return Region((cx, cy), (max((x1 - x0 - window_px) / 2.0, 0.0), max((y1 - y0 - window_px) / 2.0, 0.0)), cell, (x0, y0, x1, y1))
 
 
 #: a window whose texture energy (mean squared gradient of the frame normalised to unit variance) is below this is blank
