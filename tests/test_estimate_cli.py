@@ -144,9 +144,18 @@ def test_bad_options(video, tmp_path, capsys):
         (["--hfov-deg", "60"], "not both"),
         (["--window-px", "400"], "does not fit"),
         (["--method", "nonsense"], "unknown method"),
+        (["--grid", "3"], "--grid must be ROWSxCOLS"),
+        (["--points", "2", "--grid", "1x2"], "not both"),
+        (["--principal-point", "5"], "--principal-point must be X,Y"),
+        (["--principal-point", "500,5"], "lies outside"),
+        (["--warn-ttc", "0"], "--warn-ttc must be a positive"),
+        (["--truth", str(tmp_path / "none.json")], "no such truth file"),
+        (["--jsonl", "--json"], "not both"),
     ]:
         code, _, err = _run([str(video), *ARGS, *extra], capsys)
         assert msg in _one_error_line(code, err), extra
+    code, _, err = _run([str(video), "--method", "paper", "--no-progress", "--calibration", str(tmp_path / "none.yaml")], capsys)
+    assert "no such calibration file" in _one_error_line(code, err)
 
 
 def test_sizes_differ_keeps_frames_done(frames, tmp_path, capsys):
