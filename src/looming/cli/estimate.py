@@ -132,7 +132,7 @@ def estimate(
     grid: Optional[str] = typer.Option(None, "--grid", help="also track one point per cell of a ROWSxCOLS grid (a looming map), e.g. 3x4"),
     map_window_px: Optional[int] = typer.Option(None, "--map-window-px", help="window of the looming map's points (default: the window, at most 96)"),
     warn_ttc: Optional[float] = typer.Option(None, "--warn-ttc", help="warn when a point's time to contact stays under this (seconds; frames without --fps)"),
-    warn_frames: int = typer.Option(3, "--warn-frames", help="... for this many valid frames"),
+    warn_frames: int = typer.Option(3, "--warn-frames", help="valid frames in a row under --warn-ttc that raise the warning"),
     truth: Optional[Path] = typer.Option(None, "--truth", help="truth.json of the sequence (../shared/data/real format): drawn in the plot, compared in the summary"),
     csv_path: Optional[Path] = typer.Option(None, "--csv", help="write one row per frame (flushed as it goes)"),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON on stdout"),

@@ -13,9 +13,11 @@ candidate (:func:`looming.video.points.choose_points`), kept if its texture
 energy is at least a quarter of the best candidate's.  The candidates are
 all tracked and measured for the first ``probe_s`` seconds (at least 3
 frames, at most ``probe_max_frames``); the one with the highest mean valid
-looming over those frames is kept (the most textured when none measured
-anything).  During the probe each frame reports the candidate leading so
-far.
+looming over those frames is kept if it looms at least 15 % more than the
+most textured candidate (:data:`PROBE_MARGIN`), else the most textured one
+(on one surface every candidate looms about alike), which is also kept when
+none measured anything.  During the probe each frame reports the candidate
+leading so far.
 
 **Re-fixation** (``refixate=True``): when a point is gone for good (it left
 the image, its window leaves the image, or re-acquiring it failed for
@@ -24,8 +26,8 @@ a new point is chosen in the same frame and a new *segment* begins: for
 the primary by the automatic rule above (a new probe), for a map point the
 most textured window in its own region (inside its grid cell where the
 window fits, or within the spacing around where it started).  A grid point
-that leaves its cell is re-fixated in it too, so that each cell of the map
-shows its own surface.  ``refixate=False`` keeps the point and
+whose window no longer overlaps its cell is re-fixated in it too, so that
+each cell of the map shows its own surface.  ``refixate=False`` keeps the point and
 keeps trying to re-acquire it, as before.
 
 **Warnings** (``warn_ttc_s``): a point whose time to contact stays below
@@ -55,6 +57,9 @@ from .virtual import default_crop_px
 __all__ = ["VideoLoomingEstimator", "VideoFrameResult", "TtcWarning"]
 
 _FIXATION_AUTO = "auto"
+#: the automatic fixation leaves its most textured candidate only for one looming this much more (15 %):
+#: on one surface every candidate looms about alike, and the noise should not choose
+PROBE_MARGIN = 0.15
 
 
 @dataclass(frozen=True)
@@ -91,8 +96,12 @@ class _Probe:
     looming: list[list[float]] = field(default_factory=list)
 
     def leader(self) -> int:
+        """The candidate looming most (mean of its valid estimates so far), unless that is less than
+        :data:`PROBE_MARGIN` above the first (most textured) candidate's: then the first."""
         means = [float(np.mean(v)) if v else -math.inf for v in self.looming]
         best = max(range(len(means)), key=lambda i: (means[i], -i))
+        if math.isfinite(means[0]) and means[best] < means[0] + PROBE_MARGIN * abs(means[0]):
+            return 0
         return best
 
 
@@ -454,8 +463,8 @@ class VideoLoomingEstimator:
             self._map[i] = (p, reg)
         est = p.update(ctx, t_s, rate)
         why = p.needs_new_point
-        if why is None and self.refixate and not reg.holds(p.xy):
-            why = "left its grid cell"  # the cell's colour is its own point's
+        if why is None and self.refixate and not reg.holds(p.xy, self.map_window_px):
+            why = "left its grid cell"  # the cell's colour comes from a window on it
         if why is not None and self.refixate:
             best = choose_points(ctx, self.map_settings, reg)
             if best:

@@ -127,8 +127,8 @@ class Region:
     ``center_xy`` (source pixels).
 
     ``cell`` is the ``(row, column)`` of a ``--grid`` cell and ``box`` its
-    rectangle ``(x0, y0, x1, y1)``: a grid point that leaves its cell is
-    re-fixated in it (None otherwise).
+    rectangle ``(x0, y0, x1, y1)``: a grid point whose window no longer
+    overlaps its cell is re-fixated in it (None otherwise).
     """
 
     center_xy: tuple[float, float]
@@ -136,12 +136,13 @@ class Region:
     cell: tuple[int, int] | None = None
     box: tuple[float, float, float, float] | None = None
 
-    def holds(self, xy: tuple[float, float] | None) -> bool:
-        """Whether ``xy`` lies in :attr:`box` (always, without one)."""
+    def holds(self, xy: tuple[float, float] | None, window_px: float = 0.0) -> bool:
+        """Whether a ``window_px`` window at ``xy`` overlaps :attr:`box` (always, without one)."""
         if self.box is None or xy is None:
             return True
         x0, y0, x1, y1 = self.box
-        return x0 <= xy[0] <= x1 and y0 <= xy[1] <= y1
+        h = window_px / 2.0
+        return x0 - h <= xy[0] <= x1 + h and y0 - h <= xy[1] <= y1 + h
 
     @staticmethod
     def holding_windows(x0: float, y0: float, x1: float, y1: float, window_px: int, cell: tuple[int, int] | None = None) -> "Region":
