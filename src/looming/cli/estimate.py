@@ -243,7 +243,8 @@ def estimate(
         if json_out is not None:
             write_result_json(json_out, records, done)
         if plot is not None and records:
-            name = "/".join(Path(str(source)).parts[-2:])  # a folder's parent too: "kitti_leadcar/frames", not "frames"
+            sp = Path(str(source))
+            name = "/".join(sp.parts[-2:]) if sp.is_dir() else sp.name  # a folder with its parent: "kitti_leadcar/frames"
             write_plot(plot, records, title=f"{name} ({est.method_name})", truth=truth_seq,
                        time_unit=time_unit, warn_ttc_s=warn_ttc)
         if as_json:

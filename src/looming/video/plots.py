@@ -77,6 +77,7 @@ def write_plot(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import matplotlib.ticker
 
     per, unit = ("1/s", "s") if time_unit == "s" else ("1/frame", "frames")
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
@@ -124,6 +125,9 @@ def write_plot(
     marks = [e["ttc_s"] for e in evs if e["ttc_s"] is not None] + ([warn_ttc_s] if warn_ttc_s is not None else [])
     lim = ttc_axis_limits(np.concatenate([ttc, np.array(marks, dtype=float)]) if marks else ttc)
     a2.set_yscale("log")
+    plain = matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}")  # 2, 5, 10 rather than 2x10^0
+    a2.yaxis.set_major_formatter(plain)
+    a2.yaxis.set_minor_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}" if f"{v:g}"[0] in "25" else ""))
     if lim is not None:
         a2.set_ylim(*lim)
     if warn_ttc_s is not None:
