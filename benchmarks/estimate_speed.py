@@ -21,8 +21,10 @@ run and on the same file:
 * the command itself, ``looming estimate VIDEO --focal-px 1000``, start-up included.
 
 Frames per second are the best of ``--repeats`` runs (the least disturbed by
-other processes); the machine's load average is printed before and after.
-OpenCV keeps its default threads in the pipeline (what a user gets).
+other processes), by the wall clock and by the process's CPU time (all its
+threads; what other processes take from the wall clock it does not count);
+the machine's load average is printed before and after.  OpenCV keeps its
+default threads in the pipeline (what a user gets).
 """
 
 from __future__ import annotations
@@ -71,13 +73,13 @@ def main(argv: list[str] | None = None) -> int:
     out: dict = {"video": path, "size": list(size), "load_before": os.getloadavg()}
     dec = time_decode(path, args.repeats)
     out["decode"] = dec
-    rows = [("decoding alone (the floor)", dec["best_fps"], None, None, None)]
-    print(f"decode: {dec['best_fps']:.1f} frames/s", flush=True)
+    rows = [("decoding alone (the floor)", dec["best_fps"], None, None, dec)]
+    print(f"decode: {dec['best_fps']:.1f} frames/s ({dec['cpu_fps']:.1f} by CPU time)", flush=True)
     for name, kw in CONFIGS:
         r = time_pipeline(path, cam, args.repeats, **kw)
         out[name] = r
         rows.append((name, r["best_fps"], r["ms_per_frame"], r["method_ms_per_point_frame"], r))
-        print(f"{name}: {r['best_fps']:.1f} frames/s", flush=True)
+        print(f"{name}: {r['best_fps']:.1f} frames/s ({r['cpu_fps']:.1f} by CPU time)", flush=True)
     methods = {}
     for w in (200, 96):
         scene = ApproachScene("gravel", slant_deg=30.0, window_px=w, end_mm=1000.0 - 20.0 * 15)
@@ -93,15 +95,15 @@ def main(argv: list[str] | None = None) -> int:
     print()
     print(f"{size[0]} x {size[1]}, {dec['frames']} frames; frames per second: the best of {args.repeats} runs")
     print()
-    print("| run | frames/s | ms/frame | target | robust method, ms per point and frame in the pipeline | window (map window) | valid |")
-    print("| --- | ---: | ---: | ---: | ---: | --- | ---: |")
+    print("| run | frames/s (wall clock) | frames/s (CPU time) | ms/frame (wall) | target | robust method, ms per point and frame in the pipeline | window (map window) | valid |")
+    print("| --- | ---: | ---: | ---: | ---: | ---: | --- | ---: |")
     for name, fps, ms, mms, r in rows:
         tgt = f">= {TARGETS[name]:g}" if name in TARGETS else ""
-        if r is None:
-            print(f"| {name} | {fps:.1f} | {1e3 / fps:.1f} | | | | |")
+        if mms is None:
+            print(f"| {name} | {fps:.1f} | {r['cpu_fps']:.1f} | {1e3 / fps:.1f} | | | | |")
         else:
             win = f"{r['window_px']}" + (f" ({r['map_window_px']})" if r["points"] else "")
-            print(f"| {name} | {fps:.1f} | {ms:.1f} | {tgt} | {mms:.2f} | {win} | {100 * r['valid_fraction']:.0f}% |")
+            print(f"| {name} | {fps:.1f} | {r['cpu_fps']:.1f} | {ms:.1f} | {tgt} | {mms:.2f} | {win} | {100 * r['valid_fraction']:.0f}% |")
     print()
     print("| the robust method alone (time_method, one thread) | median ms/frame | mean ms/frame | target |")
     print("| --- | ---: | ---: | ---: |")

@@ -50,7 +50,10 @@ def test_readme_example_runs(i, tmp_path, monkeypatch, capsys):
         pairs = re.findall(r"L = ([0-9.]+)/s \(true ([0-9.]+)\)", out)
         assert len(pairs) >= 4
         assert all(abs(float(a) / float(b) - 1) < 0.05 for a, b in pairs)
-    elif "update_frame" in code:  # the looming map: most lines hold six measured cells
-        assert sum(line.count("L = ") == 6 for line in out.splitlines()) >= 3
+    elif "update_frame" in code:  # the looming map: six cells a line, most of them measured
+        lines = out.splitlines()[1:]  # the first frame measures nothing yet
+        assert lines and all(line.count("L = ") + line.count("--") == 6 for line in lines)
+        # measured: 40 of 48 (the pan moves the scene 22 px a frame: the left column's points are replaced often)
+        assert sum(line.count("L = ") for line in lines) >= 0.7 * 6 * len(lines)
     else:
         assert np.sum(["L = " in line for line in out.splitlines()]) >= 3

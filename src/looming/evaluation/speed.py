@@ -65,14 +65,15 @@ def time_decode(path: str, repeats: int = 3) -> dict[str, float]:
     included): the floor under any pipeline.  Best and median over the repeats."""
     from ..video.sources import open_source
 
-    fps = []
+    fps, cpu_fps = [], []
     for _ in range(repeats):
         src = open_source(path)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         n = sum(1 for _ in src)
         fps.append(n / (time.perf_counter() - t0))
+        cpu_fps.append(n / max(time.process_time() - c0, 1e-9))
         src.close()
-    return {"frames": n, "best_fps": float(max(fps)), "median_fps": float(np.median(fps))}
+    return {"frames": n, "best_fps": float(max(fps)), "median_fps": float(np.median(fps)), "cpu_fps": float(max(cpu_fps))}
 
 
 def time_pipeline(path: str, camera: Camera, repeats: int = 3, **estimator_options: Any) -> dict[str, Any]:
@@ -82,7 +83,10 @@ def time_pipeline(path: str, camera: Camera, repeats: int = 3, **estimator_optio
 
     The method's share is the mean time of one of the points' :class:`~looming.core.estimator.LoomingEstimator`
     calls (the method on one crop, through the public path; the probe's candidates included).  Best and median over the repeats;
-    the estimator is built before the clock starts (its start-up is reported on its own).
+    the estimator is built before the clock starts (its start-up is reported on its own).  ``cpu_fps`` counts the
+    process's CPU time instead of the wall clock (all its threads): what other processes on a busy machine take
+    away from the wall clock it does not count, so it estimates the rate on a quiet machine (from below: the
+    threads' time adds up).
     """
     from ..core import estimator as core_estimator
     from ..video.estimator import VideoLoomingEstimator
@@ -100,7 +104,7 @@ def time_pipeline(path: str, camera: Camera, repeats: int = 3, **estimator_optio
             method_s[0] += time.perf_counter() - t
             method_calls[0] += 1
 
-    fps, method_ms, start_s, valid = [], [], [], []
+    fps, cpu_fps, method_ms, start_s, valid = [], [], [], [], []
     core_estimator.LoomingEstimator.update = timed_update
     try:
         for _ in range(repeats):
@@ -109,17 +113,18 @@ def time_pipeline(path: str, camera: Camera, repeats: int = 3, **estimator_optio
             start_s.append(time.perf_counter() - t0)
             src = open_source(path)
             method_s[0], method_calls[0] = 0.0, 0
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             recs = process_stream(src, est)
-            dt = time.perf_counter() - t0
+            dt, cpu = time.perf_counter() - t0, time.process_time() - c0
             src.close()
             fps.append(len(recs) / dt)
+            cpu_fps.append(len(recs) / max(cpu, 1e-9))
             method_ms.append(1e3 * method_s[0] / max(method_calls[0], 1))
             valid.append(float(np.mean([r["valid"] for r in recs])))
     finally:
         core_estimator.LoomingEstimator.update = real_update
     return {
-        "frames": len(recs), "best_fps": float(max(fps)), "median_fps": float(np.median(fps)),
+        "frames": len(recs), "best_fps": float(max(fps)), "median_fps": float(np.median(fps)), "cpu_fps": float(max(cpu_fps)),
         "ms_per_frame": 1e3 / float(max(fps)), "method_ms_per_point_frame": float(min(method_ms)),
         "startup_s": float(min(start_s)), "valid_fraction": float(np.median(valid)),
         "window_px": est.window_px, "map_window_px": est.map_window_px, "points": len(recs[-1].get("points") or []),

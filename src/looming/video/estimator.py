@@ -27,7 +27,9 @@ the primary by the automatic rule above (a new probe), for a map point the
 most textured window in its own region (inside its grid cell where the
 window fits, or within the spacing around where it started).  A grid point
 whose window no longer overlaps its cell is re-fixated in it too, so that
-each cell of the map shows its own surface.  ``refixate=False`` keeps the point and
+each cell of the map shows its own surface.  A new point's window must fit
+with room to drift: a quarter window a side, or three frames of the
+replaced point's last image motion when that is more (a fast pan).  ``refixate=False`` keeps the point and
 keeps trying to re-acquire it, as before.
 
 **Warnings** (``warn_ttc_s``): a point whose time to contact stays below
@@ -60,6 +62,8 @@ _FIXATION_AUTO = "auto"
 #: the automatic fixation leaves its most textured candidate only for one looming this much more (15 %):
 #: on one surface every candidate looms about alike, and the noise should not choose
 PROBE_MARGIN = 0.15
+#: a replaced point's successor needs room for this many frames of the replaced point's image motion
+ROOM_FRAMES = 3
 
 
 @dataclass(frozen=True)
@@ -327,13 +331,13 @@ class VideoLoomingEstimator:
     def _new_point(self, pid: int, xy: tuple[float, float], segment: int) -> FixatedPoint:
         return FixatedPoint(pid, self.settings if pid == 0 else self.map_settings, xy, segment)
 
-    def probe_starts(self, ctx: FrameContext) -> list[tuple[float, float]]:
+    def probe_starts(self, ctx: FrameContext, room_px: float | None = None) -> list[tuple[float, float]]:
         """The automatic fixation's candidates in this frame, most textured first (module docstring)."""
         (cx, cy), (rx, ry) = self.central_region.center_xy, self.central_region.half_extent_xy
         n = self.window_px
-        best = choose_points(ctx, self.settings, self.central_region)
+        best = choose_points(ctx, self.settings, self.central_region, room_px=room_px)
         quads = [Region.holding_windows(x0, y0, x0 + rx, y0 + ry, n) for y0 in (cy - ry, cy) for x0 in (cx - rx, cx)]
-        found = best + [xy for q in quads for xy in choose_points(ctx, self.settings, q)]
+        found = best + [xy for q in quads for xy in choose_points(ctx, self.settings, q, room_px=room_px)]
         e = ctx.energy(n)
         h, w = e.shape
         score = [float(e[min(h - 1, max(0, round(y))), min(w - 1, max(0, round(x)))]) for x, y in found]
@@ -345,10 +349,10 @@ class VideoLoomingEstimator:
             out.append(found[i])
         return out[: self.probe_candidates]
 
-    def _start_probe(self, ctx: FrameContext, t_s: float, segment: int) -> bool:
+    def _start_probe(self, ctx: FrameContext, t_s: float, segment: int, room_px: float | None = None) -> bool:
         """Start the automatic fixation's probe in this frame; False when there is no candidate (a blank frame)."""
         self._primary, self._probe = None, None
-        starts = self.probe_starts(ctx)
+        starts = self.probe_starts(ctx, room_px)
         if not starts:
             return False
         cands = [self._new_point(0, xy, segment) for xy in starts]
@@ -376,7 +380,7 @@ class VideoLoomingEstimator:
                 return est
             why = self._primary.needs_new_point
             self._primary_segment += 1
-            if not self._start_probe(ctx, t_s, self._primary_segment):
+            if not self._start_probe(ctx, t_s, self._primary_segment, ROOM_FRAMES * self._primary.speed_px):
                 self._waiting = why
                 return self._no_point(t_s, why)
         self._waiting = ""
@@ -466,7 +470,7 @@ class VideoLoomingEstimator:
         if why is None and self.refixate and not reg.holds(p.xy, self.map_window_px):
             why = "left its grid cell"  # the cell's colour comes from a window on it
         if why is not None and self.refixate:
-            best = choose_points(ctx, self.map_settings, reg)
+            best = choose_points(ctx, self.map_settings, reg, room_px=ROOM_FRAMES * p.speed_px)
             if best:
                 est = p.restart(best[0], ctx, t_s, rate, why=why)
         return replace(est, extras={**est.extras, "cell": reg.cell})

@@ -22,6 +22,7 @@ raises a warning when a point's time to contact stays below a threshold.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -157,7 +158,8 @@ MIN_TEXTURE_ENERGY = 1e-3
 
 
 def choose_points(
-    ctx: FrameContext, settings: PointSettings, region: Region, count: int = 1, min_spacing_px: float = 0.0, step_px: int | None = None
+    ctx: FrameContext, settings: PointSettings, region: Region, count: int = 1, min_spacing_px: float = 0.0, step_px: int | None = None,
+    room_px: float | None = None,
 ) -> list[tuple[float, float]]:
     """The most textured windows in ``region`` that can be measured (:meth:`PointSettings.fits`), best first.
 
@@ -165,20 +167,29 @@ def choose_points(
     on the frame's texture energy (mean squared gradient over the window),
     weighted towards the region's centre; blank windows (energy below
     :data:`MIN_TEXTURE_ENERGY`) are no candidates (none in a blank frame),
-    and a candidate's window must fit with room to drift (a quarter window
-    a side, :attr:`PointSettings.room_px`), so that a new point does not
-    leave at once.
+    and a candidate's window must fit with room to drift (``room_px`` a
+    side: by default a quarter window, :attr:`PointSettings.room_px`; the
+    estimator asks room for three frames of a replaced point's motion when
+    that is more, and the quarter window when no candidate has it), so that
+    a new point does not leave at once.
     """
     e = ctx.energy(settings.window_px)
     h, w = e.shape
+    rooms = [settings.room_px]
+    if room_px is not None and room_px > settings.room_px:
+        rooms.insert(0, int(math.ceil(room_px)))  # the motion's room first; the quarter window when nothing has it
+    for room in rooms:
 
-    def ok(xy: tuple[float, float]) -> bool:
-        if e[min(h - 1, max(0, round(xy[1]))), min(w - 1, max(0, round(xy[0])))] < MIN_TEXTURE_ENERGY:
-            return False
-        return settings.fits(xy, settings.room_px)
+        def ok(xy: tuple[float, float], room: int = room) -> bool:
+            if e[min(h - 1, max(0, round(xy[1]))), min(w - 1, max(0, round(xy[0])))] < MIN_TEXTURE_ENERGY:
+                return False
+            return settings.fits(xy, room)
 
-    return fixation_candidates(e, settings.window_px, region.center_xy, region.half_extent_xy,
-                               count=count, min_spacing_px=min_spacing_px, accept=ok, step_px=step_px)
+        found = fixation_candidates(e, settings.window_px, region.center_xy, region.half_extent_xy,
+                                    count=count, min_spacing_px=min_spacing_px, accept=ok, step_px=step_px)
+        if found:
+            return found
+    return []
 
 
 class TtcAlarm:
@@ -254,7 +265,14 @@ class FixatedPoint:
         """The tracked point in the last frame (None while lost)."""
         return self.tracker.xy
 
+    @property
+    def speed_px(self) -> float:
+        """How far the point moved in the image in its last tracked frame (pixels; 0 before)."""
+        return self._speed_px
+
     def _start(self, xy: tuple[float, float]) -> None:
+        self._speed_px = 0.0
+        self._last_xy: tuple[float, float] | None = None
         self.tracker = FixationTracker(xy, self.settings.tracker)
         self.segment += 1
         self._method_live = False
@@ -287,6 +305,10 @@ class FixatedPoint:
         st = self.settings
         self.needs_new_point = None
         step = self.tracker.update(ctx.track_gray, ctx.features)
+        if step.valid:
+            if self._last_xy is not None:
+                self._speed_px = math.dist(step.xy, self._last_xy)
+            self._last_xy = step.xy
         if not step.valid:
             self._restart_method()
             if st.refixate and (any(g in step.reason for g in _GONE) or self.tracker.lost_frames > st.reacquire_frames):
