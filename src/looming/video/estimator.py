@@ -157,7 +157,8 @@ class VideoLoomingEstimator:
         what about 4 of the primary's windows would).
     map_tracker : TrackerConfig, optional
         The map points' tracker (by default the primary's with at most 30 corners in a patch of
-        the map window plus 32 px, at least 96, following up to 64 px a frame).
+        the map window plus 32 px, at least 96, following up to 64 px a frame, in one Lucas-Kanade
+        pass: no forward-backward check, RANSAC alone rejects the outliers).
     **options
         Passed to the method.
 
@@ -252,7 +253,8 @@ class VideoLoomingEstimator:
                 raise LoomingError(f"map_window_px={mw} does not fit in a {cam.width} x {cam.height} image (the largest that fits is {largest})")
             self.map_window_px = mw
             mt = map_tracker or replace(self.tracker_config, patch_px=min(self.tracker_config.patch_px, max(96, mw + 32)),
-                                        max_points=min(self.tracker_config.max_points, 30), search_px=min(self.tracker_config.search_px, 64))
+                                        max_points=min(self.tracker_config.max_points, 30), search_px=min(self.tracker_config.search_px, 64),
+                                        forward_backward=False)
             self.map_settings = replace(self.settings, window_px=mw, crop_px=default_crop_px(mw), tracker=mt)
         # throw-away instances check the method spec and options now, not at the first frame
         FixatedPoint(0, self.settings, cam.principal_point)

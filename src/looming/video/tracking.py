@@ -92,6 +92,10 @@ class TrackerConfig:
         Follow the corners tracked into a frame on into the next (detecting
         afresh when fewer than half of ``max_points`` are left in the patch);
         False detects corners around the point in every frame.
+    forward_backward : bool
+        Track each corner back again and drop those whose round trip misses
+        by more than ``fb_max_px`` (False: one pass, half the Lucas-Kanade
+        work; the RANSAC fit alone rejects the outliers).
     """
 
     patch_px: int = 160
@@ -111,6 +115,7 @@ class TrackerConfig:
     orb_features: int = 2000
     reacquire_min_inliers: int = 15
     reuse_corners: bool = True
+    forward_backward: bool = True
 
     def __post_init__(self) -> None:
         if self.patch_px < 24:
@@ -318,9 +323,11 @@ def _step(a: _Patch, b: _Patch, p0: np.ndarray | None, prev_xy: tuple[float, flo
     p1, st1, _ = cv2.calcOpticalFlowPyrLK(a.img, b.img, pa, guess, **lk)
     if p1 is None:
         return TrackStep.lost("optical flow failed"), None
-    p0r, st2, _ = cv2.calcOpticalFlowPyrLK(b.img, a.img, p1, pa.copy(), **lk)
-    fb = np.linalg.norm((p0r - pa).reshape(-1, 2), axis=1)
-    ok = (st1.ravel() == 1) & (st2.ravel() == 1) & (fb < cfg.fb_max_px)
+    ok = st1.ravel() == 1
+    if cfg.forward_backward:
+        p0r, st2, _ = cv2.calcOpticalFlowPyrLK(b.img, a.img, p1, pa.copy(), **lk)
+        fb = np.linalg.norm((p0r - pa).reshape(-1, 2), axis=1)
+        ok &= (st2.ravel() == 1) & (fb < cfg.fb_max_px)
     p1 = p1 + b.off
     inside = (p1[:, 0, 0] >= 0) & (p1[:, 0, 0] <= w - 1) & (p1[:, 0, 1] >= 0) & (p1[:, 0, 1] <= h - 1)
     ok &= inside
