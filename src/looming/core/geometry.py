@@ -40,6 +40,7 @@ __all__ = [
     "looming_from_range_fn",
     "rotation_about_axis",
     "rotation_fixating",
+    "undistort_pixels",
 ]
 
 
@@ -275,17 +276,53 @@ def looming_from_range_fn(range_fn: Callable[[float], float], t_s: float, eps_s:
 
 
 def rotation_fixating(camera: Camera, xy: tuple[float, float]) -> np.ndarray:
-    """Rotation ``R`` (3 x 3) that turns the ray through pixel ``xy`` onto the optical axis.
+    r"""Rotation ``R`` (3 x 3) that turns the ray through pixel ``xy`` onto the optical axis.
 
     The smallest such rotation (about the axis ``d x z``), so that the virtual
     camera does not roll.  ``R`` maps camera-frame vectors to the turned
-    camera's frame: ``R @ ray_cam(xy) = (0, 0, 1)``.
+    camera's frame: ``R @ ray_cam(xy) = (0, 0, 1)``.  In closed form (Rodrigues
+    with the axis ``(d_y, -d_x, 0) / sin(theta)``, ``cos(theta) = d_z``, and
+    ``(1 - cos) / sin^2 = 1 / (1 + cos)``):
+
+    .. math::
+        R = \begin{pmatrix} 1 - d_x^2/(1+d_z) & -d_x d_y/(1+d_z) & -d_x \\
+            -d_x d_y/(1+d_z) & 1 - d_y^2/(1+d_z) & -d_y \\ d_x & d_y & d_z \end{pmatrix}
     """
-    d = camera.ray_cam(xy)
-    z = np.array([0.0, 0.0, 1.0])
-    axis = np.cross(d, z)
-    s = float(np.linalg.norm(axis))
-    c = float(d @ z)
-    if s < 1e-12:
-        return np.eye(3)
-    return rotation_about_axis(axis / s, math.atan2(s, c))
+    x = (float(xy[0]) - camera.cx) / camera.focal_px
+    y = (float(xy[1]) - camera.cy) / camera.focal_px
+    n = math.sqrt(x * x + y * y + 1.0)
+    dx, dy, dz = x / n, y / n, 1.0 / n
+    k = 1.0 / (1.0 + dz)
+    return np.array([[1.0 - dx * dx * k, -dx * dy * k, -dx], [-dx * dy * k, 1.0 - dy * dy * k, -dy], [dx, dy, dz]])
+
+
+def undistort_pixels(points_px: np.ndarray, K: np.ndarray, dist: np.ndarray, P: np.ndarray | None = None) -> np.ndarray:
+    """Pixels of a distorting camera -> pixels of the ideal camera ``P`` (``K`` when None), iterated to convergence.
+
+    OpenCV's lens model (``cv2.projectPoints``, coefficients ``k1 k2 p1 p2 [k3 ...]``)
+    inverted by its iterative solver until the step is below 1e-10 (at most
+    50 iterations; its default, 5 fixed iterations, leaves errors towards
+    the corners of a strongly distorted image).
+
+    Parameters
+    ----------
+    points_px : ndarray (N, 2)
+    K : ndarray (3, 3)
+    dist : ndarray (n,)
+    P : ndarray (3, 3), optional
+
+    Returns
+    -------
+    ndarray (N, 2)
+    """
+    import cv2
+
+    pts = np.ascontiguousarray(np.asarray(points_px, dtype=np.float64).reshape(-1, 1, 2))
+    d = np.asarray(dist, dtype=np.float64).ravel()
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-10)
+    P = K if P is None else P
+    if hasattr(cv2, "undistortPointsIter"):  # OpenCV 4: the iterated solver has its own name
+        out = cv2.undistortPointsIter(pts, K, d, None, P, crit)
+    else:
+        out = cv2.undistortPoints(pts, K, d, None, None, P, crit)
+    return out.reshape(-1, 2)

@@ -4,7 +4,7 @@
   files, the Brodatz plates (read from ``../shared``, never copied);
 * :mod:`.render`: exact box-integral rendering of textured planes, camera effects;
 * :mod:`.cameras`: named cameras (``sharp``, today's; ``paper``, the paper's);
-* :mod:`.scenes`: the paper's fixated approach and a free (non-fixating) camera;
+* :mod:`.scenes`: the paper's fixated approach, a free (non-fixating) camera, two planes side by side;
 * :mod:`.conditions`: the benchmark's conditions rendered from them.
 """
 
@@ -17,6 +17,8 @@ from .scenes import (
     FreeCameraScene,
     RenderedScene,
     SceneFrame,
+    TwoPlaneFrame,
+    TwoPlaneScene,
 )
 from .textures import (
     ISOTROPIC,
@@ -42,6 +44,8 @@ __all__ = [
     "FreeCameraScene",
     "RenderedScene",
     "SceneFrame",
+    "TwoPlaneFrame",
+    "TwoPlaneScene",
     "ISOTROPIC",
     "Texture",
     "brodatz_dir",
