@@ -1,4 +1,4 @@
-"""The layering of docs/architecture.md, enforced: which layer may import which, and where heavy libraries load."""
+"""The layering of docs/architecture.md, enforced: which layer may import which, and where heavy libraries (ray included) load."""
 
 from __future__ import annotations
 
@@ -35,6 +35,7 @@ HEAVY = {
     "click": {"cli/"},
     "mujoco": {"sim/backend.py"},
     "gymnasium": {"sim/env.py", "sim/__init__.py"},
+    "ray": {"core/parallel.py"},
 }
 
 
@@ -95,8 +96,8 @@ def test_the_library_loads_no_plotting_cli_or_simulator():
         "import sys, looming, looming.core.estimator, looming.paper, looming.robust, looming.baselines.horn, "
         "looming.baselines.ecc_affine, looming.baselines.flow_divergence, looming.baselines.keypoint_scale, "
         "looming.synthetic, looming.synthetic.conditions, looming.video, looming.evaluation, looming.evaluation.bench, "
-        "looming.sim;"
-        "print(sorted(m for m in ('matplotlib', 'typer', 'rich', 'mujoco') if m in sys.modules))"
+        "looming.sim, looming.sim.runs, looming.core.parallel;"
+        "print(sorted(m for m in ('matplotlib', 'typer', 'rich', 'mujoco', 'ray') if m in sys.modules))"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]"

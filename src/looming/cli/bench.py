@@ -27,9 +27,17 @@ def bench(
     threads: int = typer.Option(1, "--threads", min=1, help="OpenCV threads while timing (default 1: per-frame cost on one core)."),
     no_plot: bool = typer.Option(False, "--no-plot", help="With --out, skip the PNG."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress lines on stderr."),
+    workers: int = typer.Option(1, "--workers", help="Run the units (sequence x method) on this many local processes."),
+    ray: Optional[str] = typer.Option(
+        None, "--ray", is_flag=False, flag_value="local", metavar="[ADDRESS]",
+        help="Run the units on a Ray cluster at ADDRESS (ray.init(address=...)); alone: a local Ray with --workers CPUs.",
+    ),
 ) -> None:
     """Run every method on the same rendered approaches under every condition and compare error, validity and cost."""
+    from ..core.parallel import ParallelConfig
     from ..evaluation import bench as b
+
+    par = ParallelConfig(workers=workers, ray=ray is not None, ray_address=None if ray in (None, "local") else ray)
 
     base = b.quick_config() if quick else b.BenchConfig()
     slant_list = float_list(slants, "--slants")
@@ -48,7 +56,7 @@ def bench(
     threads_before = cv2.getNumThreads()
     cv2.setNumThreads(int(threads))
     try:
-        result = b.run_bench(cfg, progress=progress)
+        result = b.run_bench(cfg, progress=progress, parallel=par)
     finally:
         cv2.setNumThreads(threads_before)
     if out is not None:

@@ -34,6 +34,7 @@ from typing import Any, Callable
 from ..core.estimator import LoomingEstimator
 from ..core.io import atomic_write_text, ensure_dir
 from ..core.methods import available_methods, parse_method_spec
+from ..core.parallel import ParallelConfig, UnitEvent, run_units
 from ..core.results import LoomingError, json_safe
 from ..synthetic.conditions import (
     CONDITIONS,
@@ -154,14 +155,24 @@ def run_sequence(seq: BenchSequence, method: str, cfg: BenchConfig) -> list[dict
         mid = mid_error_1e4(e.log_scale_step, s_true[k]) if valid and k > 0 else math.nan
         recs.append({"k": k, "scored": k > 0, "valid": valid, "rel_err": rel, "mid_err_1e4": mid, "ms": ms, "reason": e.reason})
     return recs
-def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -> BenchResult:
+def _bench_unit(unit: tuple[BenchSequence, str, "BenchConfig"]) -> list[dict[str, Any]]:
+    """One unit of the bench (a sequence and a method), for :func:`looming.core.parallel.run_units`."""
+    seq, method, cfg = unit
+    return run_sequence(seq, method, cfg)
+
+
+def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None, parallel: ParallelConfig = ParallelConfig()) -> BenchResult:
     """Render every sequence of ``cfg`` once and run every method on it.
 
     Parameters
     ----------
     cfg : BenchConfig
     progress : callable, optional
-        Called with a one-line message as each sequence is done.
+        Called with a one-line message as each sequence and method is done (and when one fails).
+    parallel : ParallelConfig
+        Where the units (sequence x method) run: here, on local processes or on Ray.
+        The sequences are rendered here, in order, and sent to the workers; the
+        rows are the same wherever the units ran (``ms_per_frame`` aside).
     """
     t_start = time.perf_counter()
     load_start = _loadavg()
@@ -170,16 +181,30 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
         if not is_brodatz(name) or brodatz_dir() is not None:
             load_texture(name)
     skipped: list[str] = []
+    units_meta: list[tuple[str, str, float, str, int]] = []
+
+    def units():
+        for seq in bench_sequences(cfg, skipped):
+            for m in methods:
+                units_meta.append((seq.condition, seq.texture, seq.slant_deg, m, len(seq.frames)))
+                yield (seq, m, cfg)
+
+    def on_event(ev: UnitEvent) -> None:
+        if progress is None:
+            return
+        cond, tex, slant, m, n = units_meta[ev.index]
+        if ev.error:
+            progress(f"{cond} {tex} slant {slant:.0f} {m} failed: {ev.error}" + ("; running it again" if ev.retrying else ""))
+        else:
+            progress(f"{cond:16s} {tex:14s} slant {slant:4.0f}: {n} frames, {m}")
+
+    all_recs = run_units(_bench_unit, units(), parallel, on_event)
     by_key: dict[tuple[str, str], list[dict[str, Any]]] = {}
     seq_rows: list[dict[str, Any]] = []
-    for seq in bench_sequences(cfg, skipped):
-        for m in methods:
-            recs = run_sequence(seq, m, cfg)
-            by_key.setdefault((m, seq.condition), []).extend(recs)
-            reasons = sorted({r["reason"] for r in recs if r["scored"] and not r["valid"] and r["reason"]})
-            seq_rows.append({"method": m, "condition": seq.condition, "texture": seq.texture, "slant_deg": seq.slant_deg, **summarize_bench_records(recs), "invalid_reasons": reasons[:3]})
-        if progress is not None:
-            progress(f"{seq.condition:16s} {seq.texture:14s} slant {seq.slant_deg:4.0f}: {len(seq.frames)} frames x {len(methods)} methods")
+    for (cond, tex, slant, m, _), recs in zip(units_meta, all_recs):
+        by_key.setdefault((m, cond), []).extend(recs)
+        reasons = sorted({r["reason"] for r in recs if r["scored"] and not r["valid"] and r["reason"]})
+        seq_rows.append({"method": m, "condition": cond, "texture": tex, "slant_deg": slant, **summarize_bench_records(recs), "invalid_reasons": reasons[:3]})
     if not by_key:
         raise LoomingError("nothing to run: every texture was skipped (" + "; ".join(skipped) + ")")
     rows = []
@@ -190,7 +215,10 @@ def run_bench(cfg: BenchConfig, progress: Callable[[str], None] | None = None) -
     # the timings are wall-clock on a shared machine: record how busy it was
     import cv2
 
-    machine = {"cpu_count": os.cpu_count(), "cv2_threads": cv2.getNumThreads(), "loadavg_1min_start": load_start, "loadavg_1min_end": _loadavg()}
+    machine = {
+        "cpu_count": os.cpu_count(), "cv2_threads": cv2.getNumThreads(), "loadavg_1min_start": load_start, "loadavg_1min_end": _loadavg(),
+        "backend": parallel.label,
+    }
     return BenchResult(rows=rows, sequences=seq_rows, config=cfg.to_dict(), skipped=skipped, elapsed_s=time.perf_counter() - t_start, machine=machine)
 
 

@@ -64,13 +64,23 @@ class VehicleConfig:
 
 @dataclass(frozen=True)
 class CameraConfig:
-    """The head camera: image size and vertical field of view."""
+    """The head camera: image size, vertical field of view and, optionally, its imperfections.
+
+    ``noise_grey_levels``: standard deviation of Gaussian noise added to every pixel
+    (grey levels of 255, seeded by the world); ``blur_sigma_px``: Gaussian defocus blur.
+    """
 
     width_px: int = 320
     height_px: int = 240
     fovy_deg: float = 40.0
+    noise_grey_levels: float = 0.0
+    blur_sigma_px: float = 0.0
 
     def __post_init__(self) -> None:
+        for n in ("noise_grey_levels", "blur_sigma_px"):
+            v = getattr(self, n)
+            if not isinstance(v, (int, float)) or not math.isfinite(v) or not 0 <= v <= 64:
+                raise LoomingError(f"{n} must be a number in [0, 64], got {v!r}")
         for n in ("width_px", "height_px"):
             v = getattr(self, n)
             if not isinstance(v, int) or v < 32 or v > 4096:
@@ -187,24 +197,33 @@ class ControllerConfig:
     attitude_gain_per_s : float
         Roll/pitch/height hold gain.
     range_factor : float
-        The controller places an obstacle at this fraction of the range that its
-        looming implies (``R = v cos(beta) / L``); below 1 is a safety margin for
-        a looming that runs low.
+        Scales the range a sighting's looming implies (``R = v cos(beta) / L``), i.e.
+        divides the measured looming; 1 (the default, and every benchmark row): the
+        looming as measured.  Kept for experiments; below 1 is a margin that hides a
+        looming that runs low.
     forget_behind_m : float
         An obstacle this far behind the vehicle (along the direction to the goal,
         beyond its radius) is passed and forgotten.
+    uncertainty_cap_m : float
+        A track's obstacle is planned larger by its position's standard deviation, up to this.
+    refixate_s : float
+        A threat not seen for this long is looked at again (the head saccades to it).
     """
 
     looming_threshold_per_s: float = 0.13
-    range_factor: float = 0.75
+    range_factor: float = 1.0
     clearance_m: float = 0.3
     lookahead_m: float = 3.0
     heading_gain_per_s: float = 2.5
     attitude_gain_per_s: float = 2.0
     forget_behind_m: float = 0.5
+    uncertainty_cap_m: float = 0.3
+    refixate_s: float = 0.8
 
     def __post_init__(self) -> None:
-        _positive(self, "looming_threshold_per_s", "lookahead_m", "heading_gain_per_s", "attitude_gain_per_s", "forget_behind_m", "range_factor")
+        _positive(self, "looming_threshold_per_s", "lookahead_m", "heading_gain_per_s", "attitude_gain_per_s", "forget_behind_m", "range_factor", "refixate_s")
+        if not math.isfinite(self.uncertainty_cap_m) or self.uncertainty_cap_m < 0:
+            raise LoomingError(f"uncertainty_cap_m must be >= 0, got {self.uncertainty_cap_m!r}")
         if not math.isfinite(self.clearance_m) or self.clearance_m < 0:
             raise LoomingError(f"clearance_m must be >= 0, got {self.clearance_m!r}")
 

@@ -11,7 +11,8 @@ gives the vehicle's body twist.
 * Observation (``Dict``):
   ``"threats"`` ``(max_tracks, 4)``: per obstacle seen, sorted by looming
   (highest first, the paper's ranking), ``(looming_per_s, bearing_rad from the
-  heading, distance_m, radius_m)`` as believed from the sightings (zeros pad);
+  heading, distance_m, radius_m)`` as believed from the sightings, each obstacle's
+  track predicted to the current time (zeros pad);
   ``"goal"``: ``(distance_m, bearing_rad from the heading)``;
   ``"vehicle"``: ``(height_m, roll_rad, pitch_rad, head_pan_rad)``;
   with ``include_image=True`` also ``"image"``: the camera's ``(H, W, 3)`` uint8.
@@ -122,9 +123,10 @@ class LoomingAvoidanceEnv(gym.Env):
         m = lp.controller.map
         rows = []
         for tr in m.tracks:
-            rel = tr.xy_m - pos
-            L = m.predicted_looming(tr, pos, lp.speed_m_s, yaw)
-            rows.append((L, math.remainder(math.atan2(rel[1], rel[0]) - yaw, 2 * math.pi), float(np.linalg.norm(rel)), tr.radius_m))
+            c, _, r, _ = m.state_now(tr, lp.t_s)
+            rel = c - pos
+            L = m.predicted_looming(tr, pos, lp.speed_m_s, yaw, lp.t_s)
+            rows.append((L, math.remainder(math.atan2(rel[1], rel[0]) - yaw, 2 * math.pi), float(np.linalg.norm(rel)), r))
         rows.sort(key=lambda r: -r[0])
         threats = np.zeros((self.max_tracks, 4), np.float32)
         box = self.observation_space["threats"]

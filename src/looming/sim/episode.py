@@ -24,7 +24,7 @@ from .simulator import CourseSim
 from .vehicle import roll_pitch_from_quat, yaw_from_quat
 from .world import World, generate_world
 
-__all__ = ["ClosedLoop", "EpisodeResult", "run_episode", "summarize_episodes"]
+__all__ = ["ClosedLoop", "EpisodeResult", "run_episode", "summarize_episodes", "episode_record", "TIMING_FIELDS"]
 
 
 @dataclass(frozen=True)
@@ -181,13 +181,12 @@ class ClosedLoop:
                 new = [s] if s is not None else []
             elif cfg.perception.mode == "oracle":
                 w = self.world
-                vels = np.array([c.velocity_m_s for c in w.cylinders]).reshape(-1, 2)
                 centers = self.sim.cylinder_centers_m()
-                pan, new = self.perception.observe(self.t_s, yaw, cam_xy, self.vel_world[:2], centers, vels, w.radii_m, dt)
+                low = cfg.vehicle.height_m - cfg.vehicle.radius_m
+                pan, new = self.perception.observe(self.t_s, yaw, cam_xy, self.vel_world[:2], centers, w.cylinders, dt, min_top_m=low)
             else:
                 pan = self.perception.scanner.advance(dt)
-            for s in new:
-                tr = self.controller.map.add(s, cam_xy, self.speed_m_s, yaw)
+            for tr in self.controller.map.add_many(new, cam_xy, self.vel_world[:2]) if new else []:
                 if tr is not None:
                     self.seen_ids.add(tr.id)
             self.sightings.extend(new)
@@ -202,8 +201,12 @@ class ClosedLoop:
 
     def control(self) -> np.ndarray:
         """The paper's controller: the twist for this step."""
-        d = self.controller.decide(self.sim.pos_m[:2], self.yaw_rad, self.goal_xy, self.speed_m_s)
+        d = self.controller.decide(self.sim.pos_m[:2], self.yaw_rad, self.goal_xy, self.speed_m_s, t_s=self.t_s)
         self.decision = d
+        if d.refixate_xy_m is not None and hasattr(self.perception, "request"):
+            cam = self.sim.camera_pose()[0][:2]
+            rel = d.refixate_xy_m - cam
+            self.perception.request(math.atan2(rel[1], rel[0]), self.t_s)
         roll, pitch = roll_pitch_from_quat(self.sim.quat)
         return twist_command(self.sim.pos_m, self.yaw_rad, roll, pitch, d.heading_rad, d.speed_m_s, self.config.vehicle, self.config.controller)
 
@@ -290,8 +293,22 @@ def run_episode(
         loop.close()
 
 
+TIMING_FIELDS = ("wall_s", "steps_per_s")
+
+
+def episode_record(r: EpisodeResult) -> dict[str, Any]:
+    """One episode's JSON record without its wall-clock fields (the same whatever machine ran it)."""
+    return {k: v for k, v in r.to_dict().items() if k not in TIMING_FIELDS}
+
+
 def summarize_episodes(results: list[EpisodeResult]) -> dict[str, Any]:
-    """The ``looming simulate --json`` figures."""
+    """The ``looming simulate --json`` figures.
+
+    Everything but ``timing`` is a function of the seeds and the configuration
+    only (the same serial, on local processes or on Ray); ``timing`` holds the
+    wall-clock figures: ``steps_per_s`` (simulation steps per second of
+    episode wall time, summed over the episodes) and ``episode_wall_s``.
+    """
     n = len(results)
     succ = sum(r.reached_goal for r in results)
     coll = sum(r.collided for r in results)
@@ -306,5 +323,5 @@ def summarize_episodes(results: list[EpisodeResult]) -> dict[str, Any]:
         "success_rate": succ / n if n else None,
         "min_clearance_m": float(min(clear)) if clear else None,
         "mean_path_ratio": float(np.mean(ratios)) if ratios else None,
-        "steps_per_s": steps / wall if wall > 0 else None,
+        "timing": {"steps_per_s": steps / wall if wall > 0 else None, "episode_wall_s": wall},
     }

@@ -46,6 +46,7 @@ __all__ = [
     "OraclePerception",
     "NoPerception",
     "true_sighting",
+    "true_obstacle_sighting",
 ]
 
 
@@ -101,14 +102,15 @@ def edge_column_profile(gray: np.ndarray, row_center: float, band_px: int, edge_
     Edges are pixels whose Sobel magnitude exceeds ``edge_threshold`` (the
     paper's thresholded Sobel image).  Returns, per column, the fraction of
     edge pixels (the texture density along the column), whether it holds any
-    edge, and its median brightness."""
+    edge, and its brightness: the 90th percentile (the light ground of a paint,
+    black discs on white or a photo printed on the light half of the scale)."""
     h = gray.shape[0]
     r0 = max(0, int(round(row_center - band_px / 2.0)))
     r1 = min(h, r0 + band_px)
     lo = max(0, r0 - 1)
     band = gray[lo : min(h, r1 + 1)]
     edges = (sobel_magnitude(band) > edge_threshold)[r0 - lo : r0 - lo + (r1 - r0)]
-    return edges.mean(axis=0), edges.any(axis=0), np.median(gray[r0:r1], axis=0)
+    return edges.mean(axis=0), edges.any(axis=0), np.percentile(gray[r0:r1], 90.0, axis=0)
 
 
 def textured_runs(has_edge: np.ndarray, brightness: np.ndarray, min_brightness: float = 0.7, reach_px: int = 10) -> list[tuple[int, int]]:
@@ -197,10 +199,20 @@ class MeasuredPerception:
         self.n_method_failures = 0
         self.last = HeadState(0.0, "scan", (self.camera.cx, self.camera.cy), 0.0)
         self._t_prev = 0.0
+        self._request: float | None = None
+        self._requested = False
+        self._request_blocked_until = -math.inf
+        self.n_refixations = 0
 
     @property
     def pan_rad(self) -> float:
         return self.scanner.pan_rad
+
+    def request(self, bearing_rad: float, t_s: float) -> None:
+        """Ask the head to look at world bearing ``bearing_rad`` (a threat to follow): honoured
+        at the next scanning frame by a saccade, unless a request failed in the last half second."""
+        if t_s >= self._request_blocked_until and self.mode == "scan" and not self._requested:
+            self._request = float(bearing_rad)
 
     def _bearing(self, yaw_rad: float, pan_rad: float, x_px: float) -> float:
         # image x to the right is a bearing to the right (negative about world z)
@@ -218,9 +230,26 @@ class MeasuredPerception:
         c0 = int(round(cam.cx))
         center_frac = float(prof[c0 - half : c0 + half].mean())
         sighting: Sighting | None = None
+        if self.mode == "scan" and self._request is not None:
+            # a saccade to a threat the controller wants to see again
+            lim = self.head.scan_amplitude_rad + 0.5
+            pan = float(np.clip(math.remainder(self._request - yaw_rad, 2 * math.pi), -lim, lim))
+            self._request, self._requested = None, True
+            self.scanner.pan_rad = pan
+            self.last = HeadState(pan, "scan", (cam.cx, cam.cy), center_frac)
+            return pan, None
         if self.mode == "scan":
-            run = run_at(runs, cam.cx, 0.0) if center_frac > cfg.detect_edge_fraction else None
-            if run is not None and run[1] - run[0] >= cfg.min_width_px and not self._inhibited(t_s, yaw_rad, run):
+            requested, self._requested = self._requested, False
+            if requested:  # after a requested saccade: the run nearest the centre, inhibition lifted
+                run = run_at(runs, cam.cx, 0.25 * cfg.window_px)
+                if run is None or run[1] - run[0] < 0.5 * cfg.min_width_px:
+                    self._request_blocked_until = t_s + 0.5
+                    run = None
+                else:
+                    self.n_refixations += 1
+            else:
+                run = run_at(runs, cam.cx, 0.0) if center_frac > cfg.detect_edge_fraction else None
+            if run is not None and (requested or (run[1] - run[0] >= cfg.min_width_px and not self._inhibited(t_s, yaw_rad, run))):
                 self.mode = "fixate"
                 self.fix_frames = 0
                 self.fix_x = 0.5 * (run[0] + run[1] - 1)
@@ -336,6 +365,32 @@ def true_sighting(
     return Sighting(t_s, math.atan2(rel[1], rel[0]), -dR / R, half, True, "", 1)
 
 
+def true_obstacle_sighting(t_s: float, cam_xy_m: np.ndarray, cam_vel_m_s: np.ndarray, obstacle: Any, center_xy_m: np.ndarray) -> Sighting:
+    """:func:`true_sighting` of any obstacle of :mod:`looming.sim.world`: for a box, the
+    bearing of the middle of its angular extent, half that extent, and the looming
+    ``-(dR/dt)/R`` of its nearest surface point (``R`` the distance to the turned square)."""
+    vel = np.asarray(obstacle.velocity_m_s, float)
+    if getattr(obstacle, "shape", "cylinder") != "box":
+        return true_sighting(t_s, cam_xy_m, cam_vel_m_s, center_xy_m, vel, obstacle.radius_m)
+    p = np.asarray(cam_xy_m, float)
+    c = np.asarray(center_xy_m, float)
+    h, ca, sa = obstacle.radius_m, math.cos(obstacle.yaw_rad), math.sin(obstacle.yaw_rad)
+
+    def dist(pp: np.ndarray, cc: np.ndarray) -> float:
+        rel = pp - cc
+        q = np.abs(np.array([ca * rel[0] + sa * rel[1], -sa * rel[0] + ca * rel[1]])) - h
+        return float(np.linalg.norm(np.maximum(q, 0.0)) + min(max(q[0], q[1]), 0.0))
+
+    b0 = math.atan2(c[1] - p[1], c[0] - p[0])
+    corners = [c + np.array([ca * x - sa * y, sa * x + ca * y]) for x, y in ((h, h), (h, -h), (-h, h), (-h, -h))]
+    angs = [math.remainder(math.atan2(k[1] - p[1], k[0] - p[0]) - b0, 2 * math.pi) for k in corners]
+    lo, hi = min(angs), max(angs)
+    R = max(dist(p, c), 1e-6)
+    eps = 1e-3
+    dR = (dist(p + eps * np.asarray(cam_vel_m_s, float), c + eps * vel) - dist(p - eps * np.asarray(cam_vel_m_s, float), c - eps * vel)) / (2 * eps)
+    return Sighting(t_s, b0 + 0.5 * (lo + hi), -dR / R, 0.5 * (hi - lo), True, "", 1)
+
+
 class NoPerception:
     """Sees nothing (the ``none`` comparison mode); the head still scans."""
 
@@ -361,14 +416,20 @@ class OraclePerception(NoPerception):
         self.config = config
         super().__init__(head)
 
-    def observe(self, t_s: float, yaw_rad: float, cam_xy_m: np.ndarray, cam_vel_m_s: np.ndarray, centers_xy_m: np.ndarray, velocities_m_s: np.ndarray, radii_m: np.ndarray, dt_s: float) -> tuple[float, list[Sighting]]:
+    def observe(
+        self, t_s: float, yaw_rad: float, cam_xy_m: np.ndarray, cam_vel_m_s: np.ndarray, centers_xy_m: np.ndarray, obstacles: Any, dt_s: float, min_top_m: float = 0.0
+    ) -> tuple[float, list[Sighting]]:
+        """Sightings of the obstacles (of :mod:`looming.sim.world`, at ``centers_xy_m``) taller
+        than ``min_top_m`` (lower ones are flown over) in the scanned sector."""
         out = []
         sector = self.head.scan_amplitude_rad
-        for c, v, r in zip(centers_xy_m, velocities_m_s, radii_m):
-            s = true_sighting(t_s, cam_xy_m, cam_vel_m_s, c, v, float(r))
+        for c, ob in zip(centers_xy_m, obstacles):
+            if ob.height_m <= min_top_m:
+                continue
+            s = true_obstacle_sighting(t_s, cam_xy_m, cam_vel_m_s, ob, c)
             dist = float(np.linalg.norm(np.asarray(c) - cam_xy_m))
             off = math.remainder(s.bearing_rad - yaw_rad - self.scanner.center_rad, 2 * math.pi)
-            if dist - r <= self.config.sense_range_m and abs(off) <= sector + s.half_width_rad:
+            if dist - ob.bounding_radius_m <= self.config.sense_range_m and abs(off) <= sector + s.half_width_rad:
                 out.append(s)
         self.n_fixations += len(out)
         pan = self.scanner.advance(dt_s)

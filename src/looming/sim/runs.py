@@ -11,11 +11,23 @@ from pathlib import Path
 from typing import Any, Callable, Iterator
 
 from ..core.io import ensure_dir
+from ..core.parallel import ParallelConfig, UnitEvent, run_units
 from ..core.results import LoomingError
 from .config import PerceptionConfig, SimConfig
 from .episode import EpisodeResult, run_episode, summarize_episodes
 
-__all__ = ["parse_obstacles", "episode_configs", "run_episodes", "batch_summary", "record_episode", "run_demo_episode", "make_figures"]
+__all__ = [
+    "parse_obstacles",
+    "episode_configs",
+    "EpisodeUnit",
+    "run_episode_unit",
+    "episode_units",
+    "run_episodes",
+    "batch_summary",
+    "record_episode",
+    "run_demo_episode",
+    "make_figures",
+]
 
 
 def parse_obstacles(spec: str | int) -> tuple[int, int]:
@@ -46,20 +58,51 @@ def episode_configs(base: SimConfig, episodes: int, seed: int, obstacles: tuple[
         yield seed + i, dataclasses.replace(base, world=dataclasses.replace(base.world, n_obstacles=k))
 
 
+@dataclasses.dataclass(frozen=True)
+class EpisodeUnit:
+    """One episode as a unit of work (:func:`looming.core.parallel.run_units`): its seed, its
+    configuration and, optionally, where to write its video and top view."""
+
+    seed: int
+    config: SimConfig
+    video_path: str | None = None
+    plot_path: str | None = None
+
+
+def run_episode_unit(unit: EpisodeUnit) -> EpisodeResult:
+    """Run one :class:`EpisodeUnit` (in whatever process or Ray worker it lands)."""
+    return record_episode(unit.config, seed=unit.seed, video_path=unit.video_path, plot_path=unit.plot_path)
+
+
+def episode_units(
+    base: SimConfig, episodes: int, seed: int, obstacles: tuple[int, int], video_path: str | Path | None = None, plot_path: str | Path | None = None
+) -> list[EpisodeUnit]:
+    """The units of :func:`episode_configs`; the first episode writes the video and the top view, if asked."""
+    return [
+        EpisodeUnit(s, cfg, str(video_path) if (i == 0 and video_path) else None, str(plot_path) if (i == 0 and plot_path) else None)
+        for i, (s, cfg) in enumerate(episode_configs(base, episodes, seed, obstacles))
+    ]
+
+
 def run_episodes(
     base: SimConfig,
     episodes: int = 10,
     seed: int = 0,
     obstacles: tuple[int, int] = (3, 7),
     on_episode: Callable[[EpisodeResult], None] | None = None,
+    parallel: ParallelConfig = ParallelConfig(),
+    on_event: Callable[[UnitEvent], None] | None = None,
 ) -> tuple[list[EpisodeResult], dict[str, Any]]:
-    """Run seeded episodes; returns the results and :func:`summarize_episodes` of them."""
-    results = []
-    for s, cfg in episode_configs(base, episodes, seed, obstacles):
-        r = run_episode(cfg, seed=s)
-        results.append(r)
-        if on_episode is not None:
-            on_episode(r)
+    """Run seeded episodes (serially, on local processes or on Ray: ``parallel``); returns the
+    results in seed order and :func:`summarize_episodes` of them (the same wherever they ran)."""
+
+    def progress(ev: UnitEvent) -> None:
+        if on_event is not None:
+            on_event(ev)
+        if on_episode is not None and ev.result is not None:
+            on_episode(ev.result)
+
+    results = run_units(run_episode_unit, episode_units(base, episodes, seed, obstacles), parallel, progress)
     return results, summarize_episodes(results)
 
 

@@ -16,7 +16,7 @@ import numpy as np
 from .backend import load_mujoco, make_renderer
 from .config import CameraConfig, VehicleConfig
 from .vehicle import integrate_twist, quat_from_yaw
-from .world import World, world_mjcf
+from .world import World, obstacle_distances_m, world_mjcf
 
 __all__ = ["CourseSim", "clearances_m"]
 
@@ -62,6 +62,7 @@ class CourseSim:
         sx, sy = w.start_xy_m
         yaw = math.atan2(gy - sy, gx - sx) if yaw_rad is None else yaw_rad
         self.t_s = 0.0
+        self._noise_rng = np.random.default_rng([int(w.texture_seed), 1])  # camera noise: seeded by the world
         self.pos_m = np.array([sx, sy, self.vehicle_cfg.height_m], dtype=float)
         self.quat = quat_from_yaw(yaw)
         self.pan_rad = 0.0
@@ -108,13 +109,26 @@ class CourseSim:
             self._opt = self.mujoco.MjvOption()
             self._opt.geomgroup[3] = 0
         self._renderer.update_scene(self.data, camera=self._cam_id, scene_option=self._opt)
-        return self._renderer.render()
+        rgb = self._renderer.render()
+        cam = self.camera_cfg
+        if cam.noise_grey_levels > 0 or cam.blur_sigma_px > 0:
+            import cv2
+
+            img = rgb.astype(np.float32)
+            if cam.blur_sigma_px > 0:
+                img = cv2.GaussianBlur(img, (0, 0), sigmaX=float(cam.blur_sigma_px), borderType=cv2.BORDER_REFLECT)
+            if cam.noise_grey_levels > 0:
+                img = img + self._noise_rng.normal(0.0, cam.noise_grey_levels, img.shape[:2]).astype(np.float32)[..., None]
+            rgb = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        return rgb
 
     def cylinder_centers_m(self) -> np.ndarray:
         return self.world.centers_at(self.t_s)
 
     def clearances_m(self) -> np.ndarray:
-        return clearances_m(self.pos_m[:2], self.cylinder_centers_m(), self.world.radii_m, self.vehicle_cfg.radius_m)
+        """Free space between the vehicle's sphere and each obstacle's solid (3-D: a low box
+        flown over is that far below), metres (negative: overlap)."""
+        return obstacle_distances_m(self.pos_m, self.world, self.t_s) - self.vehicle_cfg.radius_m
 
     def geom_distances_m(self) -> np.ndarray:
         """Clearances from MuJoCo's own distance query (``mj_geomDistance``) between the

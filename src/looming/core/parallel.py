@@ -1,0 +1,287 @@
+"""Independent units of work, run in order here, on local processes, or on a Ray cluster.
+
+``looming simulate`` (one unit per episode) and ``looming bench`` (one unit
+per sequence and method) share :func:`run_units`.  Whatever runs them, the
+results come back in the order of the units, so an aggregate computed from
+them is the same as the serial run's.  A unit that raises is reported and
+run once more; a second failure stops the run with one :class:`LoomingError`
+line.  A Ctrl-C stops the workers (local processes are terminated, Ray tasks
+cancelled) and is raised on as ``KeyboardInterrupt``.
+
+* ``workers=1`` (and no Ray): in this process, one unit after the other.
+* ``workers=N``: ``N`` local processes (``spawn``ed, so that no OpenGL
+  context or thread pool is inherited), ignoring SIGINT: the parent stops them.
+* ``ray=True``: Ray tasks, one CPU each.  ``ray_address=None`` starts a local
+  Ray with ``workers`` CPUs; an address (``"ray://head:10001"``, ``"auto"``,
+  ``"head:6379"``) joins that cluster.  Ray is imported here only, and only
+  then (``pip install 'looming[cluster]'``).
+
+``fn`` must be a module-level function (it is pickled by reference) and its
+units and results picklable.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import signal
+import time
+from collections import deque
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable
+
+from .results import LoomingError
+
+__all__ = ["ParallelConfig", "run_units", "UnitEvent"]
+
+
+@dataclass(frozen=True)
+class ParallelConfig:
+    """Where the units run.
+
+    Attributes
+    ----------
+    workers : int
+        Local processes (1: in this process); with Ray and no address, the CPUs of the local Ray.
+    ray : bool
+        Run on Ray.
+    ray_address : str or None
+        The cluster to join (``ray.init(address=...)``); None starts a local Ray.
+    retries : int
+        Times a failed unit is run again before the run fails.
+    """
+
+    workers: int = 1
+    ray: bool = False
+    ray_address: str | None = None
+    retries: int = 1
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.workers, int) or self.workers < 1:
+            raise LoomingError(f"--workers must be an integer >= 1, got {self.workers!r}")
+        if not isinstance(self.retries, int) or self.retries < 0:
+            raise LoomingError(f"retries must be an integer >= 0, got {self.retries!r}")
+
+    @property
+    def label(self) -> str:
+        if self.ray:
+            return f"ray ({self.ray_address})" if self.ray_address else f"local ray ({self.workers} CPUs)"
+        return "serial" if self.workers == 1 else f"{self.workers} processes"
+
+
+@dataclass(frozen=True)
+class UnitEvent:
+    """What :func:`run_units` tells its ``progress`` callback: a unit finished
+    (``result`` set) or failed (``error`` set; ``retrying`` says whether it runs again)."""
+
+    index: int
+    result: Any = None
+    error: str = ""
+    retrying: bool = False
+
+
+def _describe(exc: BaseException) -> str:
+    text = str(exc).strip().splitlines()
+    return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
+
+
+def _ignore_sigint() -> None:  # pragma: no cover - runs in the worker processes
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class _Attempts:
+    """Counts the failures of each unit; decides between a retry and the end of the run."""
+
+    def __init__(self, retries: int, progress: Callable[[UnitEvent], None] | None) -> None:
+        self.retries, self.progress = retries, progress
+        self.failures: dict[int, int] = {}
+
+    def failed(self, i: int, exc: BaseException) -> None:
+        if isinstance(exc, LoomingError):  # bad input fails the same way every time: no retry
+            raise exc
+        n = self.failures.get(i, 0) + 1
+        self.failures[i] = n
+        retry = n <= self.retries
+        if self.progress is not None:
+            self.progress(UnitEvent(i, error=_describe(exc), retrying=retry))
+        if not retry:
+            raise LoomingError(f"unit {i} failed {n} times, last: {_describe(exc)}") from None
+
+    def done(self, i: int, result: Any) -> None:
+        if self.progress is not None:
+            self.progress(UnitEvent(i, result=result))
+
+
+def run_units(
+    fn: Callable[[Any], Any],
+    units: Iterable[Any],
+    config: ParallelConfig = ParallelConfig(),
+    progress: Callable[[UnitEvent], None] | None = None,
+) -> list[Any]:
+    """``[fn(u) for u in units]``, run where ``config`` says; results in the order of ``units``.
+
+    ``units`` may be a generator: it is drawn lazily, a few units ahead of the
+    workers (so that e.g. rendered frames do not pile up in memory).
+    """
+    attempts = _Attempts(config.retries, progress)
+    if config.ray:
+        return _run_ray(fn, units, config, attempts)
+    if config.workers == 1:
+        return _run_serial(fn, units, attempts)
+    return _run_processes(fn, units, config.workers, attempts)
+
+
+def _run_serial(fn: Callable[[Any], Any], units: Iterable[Any], attempts: _Attempts) -> list[Any]:
+    out = []
+    for i, u in enumerate(units):
+        while True:
+            try:
+                r = fn(u)
+                break
+            except Exception as exc:
+                attempts.failed(i, exc)
+        attempts.done(i, r)
+        out.append(r)
+    return out
+
+
+def _run_processes(fn: Callable[[Any], Any], units: Iterable[Any], workers: int, attempts: _Attempts) -> list[Any]:
+    ctx = multiprocessing.get_context("spawn")
+    it = iter(enumerate(units))
+    results: dict[int, Any] = {}
+    pending: dict[Future, tuple[int, Any]] = {}
+    queue: deque[tuple[int, Any]] = deque()  # units to (re)submit
+    exhausted = False
+
+    def make() -> ProcessPoolExecutor:
+        return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+
+    ex = make()
+    try:
+        while True:
+            while len(pending) < 2 * workers:
+                if queue:
+                    i, u = queue.popleft()
+                elif not exhausted:
+                    try:
+                        i, u = next(it)
+                    except StopIteration:
+                        exhausted = True
+                        continue
+                else:
+                    break
+                pending[ex.submit(fn, u)] = (i, u)
+            if not pending:
+                break
+            done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+            broken = False
+            for f in done:
+                i, u = pending.pop(f)
+                try:
+                    r = f.result()
+                except BrokenProcessPool as exc:
+                    broken = True
+                    attempts.failed(i, exc)
+                    queue.append((i, u))
+                    continue
+                except Exception as exc:
+                    attempts.failed(i, exc)
+                    queue.append((i, u))
+                    continue
+                results[i] = r
+                attempts.done(i, r)
+            if broken:  # a worker died: every unit in flight is lost; a new pool runs them again
+                for f, (i, u) in list(pending.items()):
+                    queue.append((i, u))
+                pending.clear()
+                ex.shutdown(wait=False, cancel_futures=True)
+                ex = make()
+    except BaseException:
+        _terminate(ex)
+        raise
+    ex.shutdown(wait=True)
+    return [results[i] for i in range(len(results))]
+
+
+def _terminate(ex: ProcessPoolExecutor) -> None:
+    procs = list(getattr(ex, "_processes", {}).values())
+    for p in procs:
+        try:
+            p.terminate()
+        except Exception:  # pragma: no cover - already gone
+            pass
+    ex.shutdown(wait=False, cancel_futures=True)
+    deadline = time.monotonic() + 5.0
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+
+
+def _load_ray() -> Any:
+    try:
+        import ray
+    except ImportError as exc:
+        raise LoomingError(f"--ray needs Ray: pip install 'looming[cluster]' ({exc})") from None
+    return ray
+
+
+def _run_ray(fn: Callable[[Any], Any], units: Iterable[Any], config: ParallelConfig, attempts: _Attempts) -> list[Any]:
+    ray = _load_ray()
+    started = False
+    if not ray.is_initialized():
+        kw: dict[str, Any] = dict(include_dashboard=False, log_to_driver=False, configure_logging=False)
+        try:
+            if config.ray_address:
+                ray.init(address=config.ray_address, **kw)
+            else:
+                ray.init(num_cpus=config.workers, **kw)
+        except Exception as exc:
+            raise LoomingError(f"cannot start or join Ray at {config.ray_address or 'a local instance'}: {_describe(exc)}") from None
+        started = True
+    remote = ray.remote(num_cpus=1, max_retries=0)(fn)
+    slots = max(2, 2 * int(ray.cluster_resources().get("CPU", config.workers)))
+    it = iter(enumerate(units))
+    results: dict[int, Any] = {}
+    pending: dict[Any, tuple[int, Any]] = {}
+    queue: deque[tuple[int, Any]] = deque()
+    exhausted = False
+    try:
+        while True:
+            while len(pending) < slots:
+                if queue:
+                    i, u = queue.popleft()
+                elif not exhausted:
+                    try:
+                        i, u = next(it)
+                    except StopIteration:
+                        exhausted = True
+                        continue
+                else:
+                    break
+                pending[remote.remote(u)] = (i, u)
+            if not pending:
+                break
+            done, _ = ray.wait(list(pending), num_returns=1)
+            for ref in done:
+                i, u = pending.pop(ref)
+                try:
+                    r = ray.get(ref)
+                except Exception as exc:
+                    cause = getattr(exc, "cause", None)
+                    attempts.failed(i, cause if isinstance(cause, BaseException) else exc)
+                    queue.append((i, u))
+                    continue
+                results[i] = r
+                attempts.done(i, r)
+    except BaseException:
+        for ref in pending:
+            try:
+                ray.cancel(ref, force=True)
+            except Exception:  # pragma: no cover - already finished
+                pass
+        if started:
+            ray.shutdown()
+        raise
+    if started:
+        ray.shutdown()
+    return [results[i] for i in range(len(results))]

@@ -1,0 +1,88 @@
+"""looming.core.parallel: the same results in the same order wherever the units run; a failed
+unit is reported and run once more; a second failure is one LoomingError; Ctrl-C stops the workers."""
+
+from __future__ import annotations
+
+import multiprocessing
+from pathlib import Path
+
+import pytest
+
+from looming import LoomingError
+from looming.core.parallel import ParallelConfig, UnitEvent, run_units
+
+
+def square(x: int) -> int:
+    return x * x
+
+
+def flaky(arg: tuple[str, int]) -> int:
+    """Fails the first time it sees each value (a marker file says it has), then squares it."""
+    folder, x = arg
+    marker = Path(folder) / f"seen{x}"
+    if x % 2 == 1 and not marker.exists():
+        marker.write_text("1")
+        raise RuntimeError(f"transient failure on {x}")
+    return x * x
+
+
+def always_fails(x: int) -> int:
+    raise RuntimeError(f"broken unit {x}")
+
+
+def bad_input(x: int) -> int:
+    raise LoomingError(f"unit {x} has bad input")
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_results_in_unit_order_and_a_failed_unit_is_reported_and_run_once_more(tmp_path, workers):
+    events: list[UnitEvent] = []
+    out = run_units(flaky, ((str(tmp_path), x) for x in range(5)), ParallelConfig(workers=workers), events.append)
+    assert out == [0, 1, 4, 9, 16]
+    failed = sorted(e.index for e in events if e.error)
+    assert failed == [1, 3] and all(e.retrying for e in events if e.error)
+    assert all("transient failure" in e.error for e in events if e.error)
+    assert sorted(e.index for e in events if not e.error) == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_a_unit_that_fails_twice_stops_the_run_with_one_line(workers):
+    with pytest.raises(LoomingError, match="unit 0 failed 2 times, last: RuntimeError: broken unit 0") as exc:
+        run_units(always_fails, [0, 1], ParallelConfig(workers=workers))
+    assert "\n" not in str(exc.value)
+
+
+def test_bad_input_is_not_retried():
+    events: list[UnitEvent] = []
+    with pytest.raises(LoomingError, match="unit 0 has bad input"):
+        run_units(bad_input, [0], ParallelConfig(workers=1), events.append)
+    assert events == []
+
+
+def test_ctrl_c_stops_the_worker_processes():
+    def interrupt(ev: UnitEvent) -> None:
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_units(square, range(50), ParallelConfig(workers=2), interrupt)
+    assert multiprocessing.active_children() == []
+
+
+def test_bad_parallel_settings_are_one_line():
+    with pytest.raises(LoomingError, match="--workers must be an integer >= 1"):
+        ParallelConfig(workers=0)
+
+
+def test_ray_missing_is_one_line(monkeypatch):
+    import builtins
+
+    real = builtins.__import__
+
+    def no_ray(name, *a, **k):
+        if name == "ray":
+            raise ImportError("No module named 'ray'")
+        return real(name, *a, **k)
+
+    monkeypatch.setattr(builtins, "__import__", no_ray)
+    with pytest.raises(LoomingError, match=r"pip install 'looming\[cluster\]'"):
+        run_units(square, [1], ParallelConfig(ray=True))
