@@ -47,8 +47,8 @@ def test_results_in_unit_order_and_a_failed_unit_is_reported_and_run_once_more(t
 
 @pytest.mark.parametrize("workers", [1, 2])
 def test_a_unit_that_fails_twice_stops_the_run_with_one_line(workers):
-    with pytest.raises(LoomingError, match="unit 0 failed 2 times, last: RuntimeError: broken unit 0") as exc:
-        run_units(always_fails, [0, 1], ParallelConfig(workers=workers))
+    with pytest.raises(LoomingError, match=r"unit ([01]) failed 2 times, last: RuntimeError: broken unit \1$") as exc:
+        run_units(always_fails, [0, 1], ParallelConfig(workers=workers))  # (with two workers either may fail twice first)
     assert "\n" not in str(exc.value)
 
 
@@ -86,3 +86,19 @@ def test_ray_missing_is_one_line(monkeypatch):
     monkeypatch.setattr(builtins, "__import__", no_ray)
     with pytest.raises(LoomingError, match=r"pip install 'looming\[cluster\]'"):
         run_units(square, [1], ParallelConfig(ray=True))
+
+
+def test_bench_on_two_processes_gives_the_serial_rows():
+    from looming.evaluation import bench as b
+
+    cfg = b.BenchConfig(textures=("blobs",), slants_deg=(0.0,), conditions=("standard", "noise_blur"), end_mm=960.0, methods=("robust", "horn"))
+
+    def rows(par):
+        res = b.run_bench(cfg, parallel=par)
+        return [{k: v for k, v in r.to_dict().items() if k != "ms_per_frame"} for r in res.rows], [
+            {k: v for k, v in s.items() if k != "ms_per_frame"} for s in res.sequences
+        ]
+
+    serial = rows(ParallelConfig())
+    assert len(serial[0]) == 4 and all(r["n_frames"] > 0 for r in serial[0])
+    assert rows(ParallelConfig(workers=2)) == serial

@@ -177,8 +177,10 @@ def test_cli_simulate_json(capsys):
     out = capsys.readouterr().out
     assert code == 0
     d = json.loads(out.strip().splitlines()[-1])
-    assert set(d) == {"episodes", "successes", "collisions", "success_rate", "min_clearance_m", "mean_path_ratio", "steps_per_s"}
-    assert d["episodes"] == 2
+    # the wall-clock figures under one key, the rest a function of the seeds
+    assert set(d) == {"episodes", "successes", "collisions", "success_rate", "min_clearance_m", "mean_path_ratio", "timing", "episode_results"}
+    assert d["timing"]["steps_per_s"] > 0 and d["episodes"] == 2
+    assert [e["seed"] for e in d["episode_results"]] == [4, 5] and all("wall_s" not in e for e in d["episode_results"])
 
 
 @pytest.mark.parametrize(
@@ -190,6 +192,9 @@ def test_cli_simulate_json(capsys):
         (["--episodes", "0"], "--episodes"),
         (["--method", "nope"], "unknown method"),
         (["--obstacles", "30", "--perception", "none"], "fit"),
+        (["--workers", "0"], "--workers"),
+        (["--world", "moon"], "unknown world"),
+        (["--camera-noise", "-1"], "noise_grey_levels"),
     ],
 )
 def test_cli_bad_arguments_one_line_exit_2(capsys, argv, needle):

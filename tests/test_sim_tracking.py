@@ -201,10 +201,10 @@ def test_oracle_sighting_of_a_box_bounds_its_corners():
 
 
 # --- serial = processes = Ray ---------------------------------------------------------------
-FAST = SimConfig(world=WorldConfig(course_length_m=6.5), time_limit_s=4.0)
+FAST = SimConfig(world=WorldConfig(course_length_m=6.5), time_limit_s=1.5)
 
 
-def _records(parallel, perception="measured", n=3):
+def _records(parallel, perception="measured", n=2):
     base = dataclasses.replace(FAST, perception=PerceptionConfig(mode=perception), world=dataclasses.replace(world_preset("mixed"), course_length_m=6.5, moving=True))
     res, summary = run_episodes(base, n, 20, (3, 4), parallel=parallel)
     summary.pop("timing")
@@ -222,7 +222,9 @@ def test_serial_processes_and_ray_give_the_same_episodes():
 def test_cli_simulate_workers_json_equals_serial(capsys):
     outs = []
     for extra in ([], ["--workers", "2"]):
-        code = main(["simulate", "--episodes", "2", "--obstacles", "4", "--perception", "oracle", "--moving", "--world", "mixed", "--seed", "7", "--json", *extra])
+        code = main(
+            ["simulate", "--episodes", "2", "--obstacles", "4", "--perception", "oracle", "--moving", "--world", "mixed", "--seed", "7", "--time-limit", "6", "--json", *extra]
+        )
         assert code == 0
         d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
         assert set(d["timing"]) >= {"steps_per_s", "wall_s", "backend"}

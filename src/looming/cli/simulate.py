@@ -24,6 +24,7 @@ def simulate(
     method: Optional[str] = typer.Option(None, "--method", help="looming method for measured perception (default: robust if available, else paper)"),
     moving: bool = typer.Option(False, "--moving", help="obstacles move at constant velocity"),
     world: str = typer.Option("cylinders", "--world", help="kind of course: cylinders (the paper's), mixed (cylinders, boxes and poles of several heights painted with photos and Brodatz plates)"),
+    time_limit: Optional[float] = typer.Option(None, "--time-limit", help="seconds of simulated time before an episode is cut short (default 40)"),
     camera_noise: float = typer.Option(0.0, "--camera-noise", help="camera noise, grey levels (0-255) of Gaussian noise per pixel"),
     camera_blur: float = typer.Option(0.0, "--camera-blur", help="camera blur, Gaussian sigma in pixels"),
     workers: int = typer.Option(1, "--workers", help="run the episodes on this many local processes"),
@@ -55,7 +56,11 @@ def simulate(
         raise LoomingError(f"--video must end in .mp4, got {video}")
     lo_hi = parse_obstacles(obstacles)
     par = ParallelConfig(workers=workers, ray=ray is not None, ray_address=None if ray in (None, "local") else ray)
+    if time_limit is not None and not (time_limit > 0):
+        raise LoomingError(f"--time-limit must be positive, got {time_limit}")
     base = SimConfig(perception=PerceptionConfig(mode=perception, method=method))
+    if time_limit is not None:
+        base = dataclasses.replace(base, time_limit_s=float(time_limit))
     base = dataclasses.replace(
         base,
         world=dataclasses.replace(world_preset(world), moving=moving),

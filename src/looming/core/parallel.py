@@ -86,8 +86,22 @@ def _describe(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text[0]}" if text else type(exc).__name__
 
 
-def _ignore_sigint() -> None:  # pragma: no cover - runs in the worker processes
+def _worker_init() -> None:  # pragma: no cover - runs in the worker processes
+    """Workers ignore SIGINT (the parent stops them) and end when the parent has gone
+    (killed without the chance to stop them)."""
+    import os
+    import threading
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = os.getppid()
+
+    def watch() -> None:
+        while True:
+            time.sleep(1.0)
+            if os.getppid() != parent:
+                os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
 
 
 class _Attempts:
@@ -132,6 +146,19 @@ def run_units(
     return _run_processes(fn, units, config.workers, attempts)
 
 
+class _Feed:
+    """The units still to run: those to run again first, then the rest of the iterable, drawn lazily."""
+
+    def __init__(self, units: Iterable[Any]) -> None:
+        self._it = iter(enumerate(units))
+        self.again: deque[tuple[int, Any]] = deque()
+
+    def next(self) -> tuple[int, Any] | None:
+        if self.again:
+            return self.again.popleft()
+        return next(self._it, None)
+
+
 def _run_serial(fn: Callable[[Any], Any], units: Iterable[Any], attempts: _Attempts) -> list[Any]:
     out = []
     for i, u in enumerate(units):
@@ -148,30 +175,18 @@ def _run_serial(fn: Callable[[Any], Any], units: Iterable[Any], attempts: _Attem
 
 def _run_processes(fn: Callable[[Any], Any], units: Iterable[Any], workers: int, attempts: _Attempts) -> list[Any]:
     ctx = multiprocessing.get_context("spawn")
-    it = iter(enumerate(units))
+    feed = _Feed(units)
     results: dict[int, Any] = {}
     pending: dict[Future, tuple[int, Any]] = {}
-    queue: deque[tuple[int, Any]] = deque()  # units to (re)submit
-    exhausted = False
 
     def make() -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+        return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_worker_init)
 
     ex = make()
     try:
         while True:
-            while len(pending) < 2 * workers:
-                if queue:
-                    i, u = queue.popleft()
-                elif not exhausted:
-                    try:
-                        i, u = next(it)
-                    except StopIteration:
-                        exhausted = True
-                        continue
-                else:
-                    break
-                pending[ex.submit(fn, u)] = (i, u)
+            while len(pending) < 2 * workers and (nxt := feed.next()) is not None:
+                pending[ex.submit(fn, nxt[1])] = nxt
             if not pending:
                 break
             done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
@@ -183,17 +198,16 @@ def _run_processes(fn: Callable[[Any], Any], units: Iterable[Any], workers: int,
                 except BrokenProcessPool as exc:
                     broken = True
                     attempts.failed(i, exc)
-                    queue.append((i, u))
+                    feed.again.append((i, u))
                     continue
                 except Exception as exc:
                     attempts.failed(i, exc)
-                    queue.append((i, u))
+                    feed.again.append((i, u))
                     continue
                 results[i] = r
                 attempts.done(i, r)
             if broken:  # a worker died: every unit in flight is lost; a new pool runs them again
-                for f, (i, u) in list(pending.items()):
-                    queue.append((i, u))
+                feed.again.extend(pending.values())
                 pending.clear()
                 ex.shutdown(wait=False, cancel_futures=True)
                 ex = make()
@@ -240,25 +254,13 @@ def _run_ray(fn: Callable[[Any], Any], units: Iterable[Any], config: ParallelCon
         started = True
     remote = ray.remote(num_cpus=1, max_retries=0)(fn)
     slots = max(2, 2 * int(ray.cluster_resources().get("CPU", config.workers)))
-    it = iter(enumerate(units))
+    feed = _Feed(units)
     results: dict[int, Any] = {}
     pending: dict[Any, tuple[int, Any]] = {}
-    queue: deque[tuple[int, Any]] = deque()
-    exhausted = False
     try:
         while True:
-            while len(pending) < slots:
-                if queue:
-                    i, u = queue.popleft()
-                elif not exhausted:
-                    try:
-                        i, u = next(it)
-                    except StopIteration:
-                        exhausted = True
-                        continue
-                else:
-                    break
-                pending[remote.remote(u)] = (i, u)
+            while len(pending) < slots and (nxt := feed.next()) is not None:
+                pending[remote.remote(nxt[1])] = nxt
             if not pending:
                 break
             done, _ = ray.wait(list(pending), num_returns=1)
@@ -269,7 +271,7 @@ def _run_ray(fn: Callable[[Any], Any], units: Iterable[Any], config: ParallelCon
                 except Exception as exc:
                     cause = getattr(exc, "cause", None)
                     attempts.failed(i, cause if isinstance(cause, BaseException) else exc)
-                    queue.append((i, u))
+                    feed.again.append((i, u))
                     continue
                 results[i] = r
                 attempts.done(i, r)

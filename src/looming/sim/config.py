@@ -165,7 +165,7 @@ class PerceptionConfig:
     edge_threshold: float = 0.12
     detect_edge_fraction: float = 0.03
     min_width_px: int = 30
-    paint_min_brightness: float = 0.7
+    paint_min_brightness: float = 0.66
     revisit_s: float = 1.0
     sense_range_m: float = 4.5
     perceive_every: int = 1
@@ -207,7 +207,11 @@ class ControllerConfig:
     uncertainty_cap_m : float
         A track's obstacle is planned larger by its position's standard deviation, up to this.
     refixate_s : float
-        A threat not seen for this long is looked at again (the head saccades to it).
+        A threat not seen for this long is looked at again (the head saccades to it) ...
+    refixate_sector_rad : float
+        ... when it lies within this angle of the heading ...
+    refixate_speed_m_s, refixate_sigma_m : float
+        ... and it moves at least this fast, or its place is this uncertain.
     """
 
     looming_threshold_per_s: float = 0.13
@@ -219,6 +223,9 @@ class ControllerConfig:
     forget_behind_m: float = 0.5
     uncertainty_cap_m: float = 0.3
     refixate_s: float = 0.8
+    refixate_sector_rad: float = math.radians(45.0)
+    refixate_speed_m_s: float = 0.03
+    refixate_sigma_m: float = 0.25
 
     def __post_init__(self) -> None:
         _positive(self, "looming_threshold_per_s", "lookahead_m", "heading_gain_per_s", "attitude_gain_per_s", "forget_behind_m", "range_factor", "refixate_s")

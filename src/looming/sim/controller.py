@@ -225,7 +225,10 @@ class ThreatMap:
             return
         u = to_goal / n
         keep = []
+        forget = self.set.config.forget_s
         for tr in self.set.tracks:
+            if self.t_s - tr.last_seen_s > forget:
+                continue  # not seen for long: what it was is no guide any more
             c, _, r, _ = self.state_now(tr)
             if float((c - pos_xy_m) @ u) > -(r + self.config.forget_behind_m):
                 keep.append(tr)
@@ -295,7 +298,7 @@ class ThreatController:
             if dc[0] < r + self.vehicle.radius_m + cfg.clearance_m + min(sig, cfg.uncertainty_cap_m) and tc[0] > 0:
                 t.threat = True  # a collision course on the way to the goal
         threats = [t for _, t in ranked if t.threat]
-        refix = self._refixate(threats)
+        refix = self._refixate(threats, pos_xy_m, yaw_rad)
         if not threats:
             self._previous = None
             return ControlDecision(theta_g, cruise, False, top, math.inf, [], refix)
@@ -310,11 +313,18 @@ class ThreatController:
         speed = cruise * float(np.clip(math.cos(err), 0.2, 1.0))
         return ControlDecision(heading, speed, True, top, clr, [t.id for t in threats], refix)
 
-    def _refixate(self, threats: list[ObstacleTrack]) -> np.ndarray | None:
+    def _refixate(self, threats: list[ObstacleTrack], pos_xy_m: np.ndarray, yaw_rad: float) -> np.ndarray | None:
         """Where (world ``xy``, now) the head should look again: the threat with the highest
-        looming among those not seen for ``refixate_s``."""
-        stale = [t for t in threats if self.map.t_s - t.last_seen_s >= self.config.refixate_s]
-        if not stale:
-            return None
-        c, _, _, _ = self.map.state_now(stale[0])
-        return np.asarray(c, float)
+        looming among those not seen for ``refixate_s`` that move (or whose place has
+        grown uncertain) and are still ahead (within ``refixate_sector_rad`` of the
+        heading; one being passed needs no more looks)."""
+        for t in threats:
+            if self.map.t_s - t.last_seen_s < self.config.refixate_s:
+                continue
+            c, w, _, sig = self.map.state_now(t)
+            if float(np.hypot(*w)) < self.config.refixate_speed_m_s and sig < self.config.refixate_sigma_m:
+                continue  # a still obstacle, well placed: the scan comes back to it anyway
+            rel = c - pos_xy_m
+            if abs(math.remainder(math.atan2(rel[1], rel[0]) - yaw_rad, 2 * math.pi)) <= self.config.refixate_sector_rad:
+                return np.asarray(c, float)
+        return None

@@ -113,7 +113,7 @@ def edge_column_profile(gray: np.ndarray, row_center: float, band_px: int, edge_
     return edges.mean(axis=0), edges.any(axis=0), np.percentile(gray[r0:r1], 90.0, axis=0)
 
 
-def textured_runs(has_edge: np.ndarray, brightness: np.ndarray, min_brightness: float = 0.7, reach_px: int = 10) -> list[tuple[int, int]]:
+def textured_runs(has_edge: np.ndarray, brightness: np.ndarray, min_brightness: float = 0.66, reach_px: int = 10) -> list[tuple[int, int]]:
     """Obstacles in the band: runs ``[x0, x1)`` of columns that are bright (the white
     paint, not the grey background) and within ``reach_px`` of a column holding an
     edge (the black texels).  A nearer cylinder in front of a farther one is
@@ -235,6 +235,7 @@ class MeasuredPerception:
             lim = self.head.scan_amplitude_rad + 0.5
             pan = float(np.clip(math.remainder(self._request - yaw_rad, 2 * math.pi), -lim, lim))
             self._request, self._requested = None, True
+            self._request_blocked_until = t_s + 2.0 * self.config.revisit_s / 3.0  # leave time to scan between requests
             self.scanner.pan_rad = pan
             self.last = HeadState(pan, "scan", (cam.cx, cam.cy), center_frac)
             return pan, None

@@ -32,18 +32,27 @@ def plot_topview(results: Sequence[Any], path: str | Path, title: str | None = N
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle
+    from matplotlib.patches import Circle, Rectangle
 
     if not results:
         raise LoomingError("nothing to plot: no episodes")
     world = results[0].world
     fig, ax = plt.subplots(figsize=(8.0, 3.6), dpi=110)
     t_end = max(float(r.trajectory[-1, 0]) for r in results if len(r.trajectory))
+    def shape(c, xy, **kw):  # noqa: ANN001, ANN202
+        if getattr(c, "shape", "cylinder") == "box":
+            h = c.radius_m
+            ca, sa = math.cos(c.yaw_rad), math.sin(c.yaw_rad)
+            corner = (xy[0] - h * ca + h * sa, xy[1] - h * sa - h * ca)
+            return Rectangle(corner, 2 * h, 2 * h, angle=math.degrees(c.yaw_rad), **kw)
+        return Circle((xy[0], xy[1]), c.radius_m, **kw)
+
     for c in world.cylinders:
-        ax.add_patch(Circle((c.x_m, c.y_m), c.radius_m, facecolor="0.85", edgecolor="k", lw=1.0, zorder=2))
+        low = c.height_m < 0.4
+        ax.add_patch(shape(c, (c.x_m, c.y_m), facecolor="0.95" if low else "0.85", edgecolor="0.5" if low else "k", lw=1.0, ls=":" if low else "-", zorder=2))
         if c.velocity_m_s != (0.0, 0.0):
             e = c.center_at(t_end)
-            ax.add_patch(Circle((e[0], e[1]), c.radius_m, facecolor="none", edgecolor="k", ls="--", lw=0.8, zorder=2))
+            ax.add_patch(shape(c, e, facecolor="none", edgecolor="k", ls="--", lw=0.8, zorder=2))
             ax.annotate("", xy=(e[0], e[1]), xytext=(c.x_m, c.y_m), arrowprops=dict(arrowstyle="->", color="0.3", lw=0.8))
     gx, gy = world.goal_xy_m
     ax.add_patch(Circle((gx, gy), world.goal_radius_m, facecolor="#d9f0d3", edgecolor="tab:green", zorder=1))
@@ -69,7 +78,7 @@ def plot_topview(results: Sequence[Any], path: str | Path, title: str | None = N
     ax.grid(alpha=0.3)
     ax.legend(loc="upper right", fontsize=7)
     r0 = results[0]
-    ax.set_title(title or f"seed {r0.seed}: {r0.n_obstacles} cylinders{' (moving)' if r0.moving else ''}; dots: fixations", fontsize=9)
+    ax.set_title(title or f"seed {r0.seed}: {r0.n_obstacles} obstacles{' (moving)' if r0.moving else ''}; dots: fixations", fontsize=9)
     fig.tight_layout()
     target = Path(path)
     ensure_dir(target.parent if str(target.parent) else ".")

@@ -27,6 +27,7 @@ __all__ = [
     "record_episode",
     "run_demo_episode",
     "make_figures",
+    "make_moving_figure",
 ]
 
 
@@ -194,3 +195,20 @@ def make_figures(out_dir: str | Path, seed: int = 7, n_obstacles: int = 5, metho
     top = plot_topview(results, out / "sim_topview.png", title=f"seed {seed}, {n_obstacles} cylinders: the three perception modes on one course")
     cam = save_frame_grid(frames, out / "sim_camera.png")
     return {"topview": str(top), "camera": str(cam)}
+
+
+def make_moving_figure(out_dir: str | Path, seed: int = 4, n_obstacles: int = 5, method: str | None = None, world: str = "cylinders") -> dict[str, str]:
+    """The top view of one course with moving obstacles flown in each perception mode
+    (``sim_moving.png``): where each obstacle started, where it was at the end
+    (dashed) and the paths."""
+    from .plots import plot_topview
+    from .world import world_preset
+
+    out = ensure_dir(out_dir)
+    results = []
+    for mode in ("none", "oracle", "measured"):
+        cfg = SimConfig(perception=PerceptionConfig(mode=mode, method=method))
+        cfg = dataclasses.replace(cfg, world=dataclasses.replace(world_preset(world), moving=True, n_obstacles=n_obstacles))
+        results.append(run_episode(cfg, seed=seed))
+    top = plot_topview(results, out / "sim_moving.png", title=f"seed {seed}, {n_obstacles} moving obstacles ({world}): the three perception modes; dashed: where they were at the end")
+    return {"moving": str(top)}

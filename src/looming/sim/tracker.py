@@ -67,6 +67,10 @@ class TrackerConfig:
         (the oracle sees every obstacle on every frame).
     max_range_m : float
         Ranges are capped here.
+    max_speed_m_s, radius_bounds_m, gain_bounds : float, tuple
+        Bounds of the fit: obstacle speed per axis, radius, looming gain.
+    forget_s : float
+        A track not sighted for this long is dropped.
     """
 
     bearing_sigma_rad: float = math.radians(1.0)
@@ -81,6 +85,10 @@ class TrackerConfig:
     window: int = 14
     min_spacing_s: float = 0.25
     max_range_m: float = 12.0
+    max_speed_m_s: float = 0.4
+    radius_bounds_m: tuple[float, float] = (0.03, 1.0)
+    gain_bounds: tuple[float, float] = (0.3, 3.0)
+    forget_s: float = 8.0
 
 
 def sighting_model(x: np.ndarray, cam_xy_m: np.ndarray, cam_vel_m_s: np.ndarray) -> np.ndarray:
@@ -225,8 +233,14 @@ class ObstacleTrack:
         x = self.x
         # the previous fit carried to the new reference time, as the start
         th0 = np.array([x[0] + (t_ref - self.t_s) * x[2], x[1] + (t_ref - self.t_s) * x[3], x[2], x[3], math.log(max(x[4], 0.02)), math.log(max(self.gain, 0.05))])
+        # physical bounds: obstacles slower than max_speed_m_s, radii in radius_bounds_m, gains in gain_bounds
+        vmax = cfg.max_speed_m_s
+        lo = np.array([-np.inf, -np.inf, -vmax, -vmax, math.log(cfg.radius_bounds_m[0]), math.log(cfg.gain_bounds[0])])
+        hi = np.array([np.inf, np.inf, vmax, vmax, math.log(cfg.radius_bounds_m[1]), math.log(cfg.gain_bounds[1])])
+        th0 = np.clip(th0, lo + 1e-9, hi - 1e-9)
         try:
-            sol = least_squares(resid, th0, method="lm", xtol=1e-6, ftol=1e-6, max_nfev=60)
+            # a robust loss: a looming or a width far off (a merged run, a failed match) weighs little
+            sol = least_squares(resid, th0, bounds=(lo, hi), method="trf", loss="soft_l1", f_scale=2.0, xtol=1e-6, ftol=1e-6, max_nfev=60)
             th = sol.x
             J = sol.jac
             cov6 = np.linalg.pinv(J.T @ J)
@@ -237,6 +251,7 @@ class ObstacleTrack:
         D = float(np.hypot(*rel))
         r = float(math.exp(th[4]))
         if not np.all(np.isfinite(th)) or D < r + 0.05 or D > cfg.max_range_m:
+            r = min(r, 0.5 * min(D, cfg.max_range_m)) if math.isfinite(D) else r
             D = float(np.clip(D, r + 0.05, cfg.max_range_m)) if math.isfinite(D) else r + 1.0
             if not np.all(np.isfinite(th)):
                 return
@@ -302,6 +317,9 @@ class TrackSet:
         """Fold in the sightings of one instant, each to a different track (best fits first)."""
         cam_xy_m = np.asarray(cam_xy_m, float)
         cam_vel_m_s = np.asarray(cam_vel_m_s, float)
+        if sightings:
+            now = max(s.t_s for s in sightings)
+            self.tracks = [tr for tr in self.tracks if now - tr.last_seen_s <= self.config.forget_s]
         out: list[ObstacleTrack | None] = [None] * len(sightings)
         ok = [i for i, s in enumerate(sightings) if math.isfinite(s.bearing_rad) and math.isfinite(s.half_width_rad) and s.half_width_rad > 0]
         pairs = sorted((self._cost(tr, sightings[i], cam_xy_m, cam_vel_m_s), i, k) for i in ok for k, tr in enumerate(self.tracks))

@@ -56,7 +56,7 @@ SHAPES = ("cylinder", "box", "pole")
 #: their texels are a few image pixels at the 1-5 m ranges of the course, f = 330 px)
 PRINT_MM_PER_PX = {"photo": 3.0, "brodatz": 4.0}
 #: brightness range of a printed photo: its 1st..99th percentiles stretched onto this
-PRINT_RANGE = (0.45, 1.0)
+PRINT_RANGE = (0.5, 1.0)
 
 
 @dataclass(frozen=True)
