@@ -53,10 +53,13 @@ __all__ = [
 TEXTURE_TILE_PX = 256
 SHAPES = ("cylinder", "box", "pole")
 #: printed size of one texture pixel on an obstacle, mm (the photos enlarged so that
-#: their texels are a few image pixels at the 1-5 m ranges of the course, f = 330 px)
-PRINT_MM_PER_PX = {"photo": 3.0, "brodatz": 4.0}
-#: brightness range of a printed photo: its 1st..99th percentiles stretched onto this
+#: their texels are a few image pixels at the 1-5 m ranges of the course, f = 330 px;
+#: the bricks, about 100 px long in the photo, at half that: 15 cm, several on a thin pole)
+PRINT_MM_PER_PX = {"photo": 3.0, "brodatz": 4.0, "brick": 3.0}
+#: brightness range of a printed photo: its 1st..99th percentiles stretched onto this,
+#: its median at PRINT_MEDIAN of the range
 PRINT_RANGE = (0.5, 1.0)
+PRINT_MEDIAN = 0.6
 
 
 @dataclass(frozen=True)
@@ -425,16 +428,19 @@ def paint_texture(world: World, name: str) -> tuple[np.ndarray, float]:
     """The paint ``name`` as a periodic tile, ``(uint8 image, tile side in metres)``:
     :func:`cylinder_texture` for ``blobs``; a photo or Brodatz plate mirrored into a
     seamless tile of twice its side, its 1st..99th percentiles stretched onto
-    ``PRINT_RANGE``, printed at ``PRINT_MM_PER_PX``."""
+    ``PRINT_RANGE`` with its median at ``PRINT_MEDIAN`` of it, printed at ``PRINT_MM_PER_PX``."""
     if name == "blobs":
         return cylinder_texture(world)
     tex = load_texture(name)
     img = tex.image.astype(np.float64)
     lo, hi = np.percentile(img, [1.0, 99.0])
     t = np.clip((img - lo) / max(hi - lo, 1e-6), 0.0, 1.0)
+    # and its median brought to 0.6 of that range by a gamma (a dark photo, the bricks, printed as light as the rest)
+    med = float(np.clip(np.median(t), 0.05, 0.95))
+    t = t ** (math.log(PRINT_MEDIAN) / math.log(med))
     t = PRINT_RANGE[0] + (PRINT_RANGE[1] - PRINT_RANGE[0]) * t.T  # transposed: MuJoCo's u runs down the image
     tile = np.block([[t, t[:, ::-1]], [t[::-1, :], t[::-1, ::-1]]])
-    mm = PRINT_MM_PER_PX["brodatz" if re.fullmatch(r"D\d+", name) else "photo"]
+    mm = PRINT_MM_PER_PX.get(name, PRINT_MM_PER_PX["brodatz" if re.fullmatch(r"D\d+", name) else "photo"])
     return (tile * 255.0 + 0.5).astype(np.uint8), tile.shape[1] * mm / 1000.0
 
 
