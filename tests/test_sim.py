@@ -193,6 +193,7 @@ def test_cli_simulate_json(capsys):
         (["--method", "nope"], "unknown method"),
         (["--obstacles", "30", "--perception", "none"], "fit"),
         (["--workers", "0"], "--workers"),
+        (["--ray", "--workers", "0"], "--workers"),
         (["--world", "moon"], "unknown world"),
         (["--camera-noise", "-1"], "noise_grey_levels"),
     ],

@@ -32,13 +32,27 @@ for _mod in _COMMANDS:
     importlib.import_module(f"{__name__}.{_mod}").register(app)
 
 
+#: options whose value may be left out, and the value they then take (``--ray`` alone: a local Ray)
+_OPTIONAL_VALUES = {"--ray": "local"}
+
+
+def _fill_optional_values(args: list[str]) -> list[str]:
+    """``--ray`` with no value after it (the end, or another option next) becomes ``--ray=local``."""
+    out = []
+    for i, a in enumerate(args):
+        if a in _OPTIONAL_VALUES and (i + 1 == len(args) or args[i + 1].startswith("-")):
+            a = f"{a}={_OPTIONAL_VALUES[a]}"
+        out.append(a)
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI with ``argv`` (default: ``sys.argv[1:]``); returns the exit code.
 
     Every :class:`LoomingError`, ``ValueError`` and ``OSError`` escaping a command
     becomes one line on stderr and exit code 2.
     """
-    args = list(sys.argv[1:] if argv is None else argv)
+    args = _fill_optional_values(list(sys.argv[1:] if argv is None else argv))
     try:
         # with standalone_mode=False, typer returns the code of a typer.Exit raised in a command
         rv = app(args=args, standalone_mode=False)

@@ -29,7 +29,7 @@ def bench(
     quiet: bool = typer.Option(False, "--quiet", help="No progress lines on stderr."),
     workers: int = typer.Option(1, "--workers", help="Run the units (sequence x method) on this many local processes."),
     ray: Optional[str] = typer.Option(
-        None, "--ray", is_flag=False, flag_value="local", metavar="[ADDRESS]",
+        None, "--ray", metavar="[ADDRESS]",
         help="Run the units on a Ray cluster at ADDRESS (ray.init(address=...)); alone: a local Ray with --workers CPUs.",
     ),
 ) -> None:

@@ -29,7 +29,7 @@ def simulate(
     camera_blur: float = typer.Option(0.0, "--camera-blur", help="camera blur, Gaussian sigma in pixels"),
     workers: int = typer.Option(1, "--workers", help="run the episodes on this many local processes"),
     ray: Optional[str] = typer.Option(
-        None, "--ray", is_flag=False, flag_value="local", metavar="[ADDRESS]",
+        None, "--ray", metavar="[ADDRESS]",
         help="run the episodes on a Ray cluster at ADDRESS (ray.init(address=...)); alone: a local Ray with --workers CPUs",
     ),
     video: Optional[Path] = typer.Option(None, "--video", help="write the camera view of the first episode as mp4"),
