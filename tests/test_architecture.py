@@ -24,7 +24,8 @@ ALLOWED = {
     "cli": {"core", "paper", "robust", "baselines", "synthetic", "video", "evaluation", "sim"},
     # the package's own __init__ (public API) and __main__
     "__init__": {"core", "paper", "robust", "video"},
-    "__main__": {"cli"},
+    "__main__": {"_entry"},
+    "_entry": {"core", "cli"},  # the console script: signals first, then the command line
 }
 
 #: heavy or optional third-party packages -> the modules (relative to looming/) that may import them

@@ -184,7 +184,8 @@ def test_interrupt_leaves_complete_csv_and_json(frames, tmp_path, capsys, monkey
     monkeypatch.setattr(video_mod.ImageSequenceSource, "_read", staticmethod(read))
     c, j = tmp_path / "f.csv", tmp_path / "f.json"
     code, _, err = _run([str(folder), *ARGS, "--fps", "5", "--csv", str(c), "--json-out", str(j)], capsys)
-    assert "interrupted after 4 frames" in _one_error_line(code, err)
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert code == 130 and len(lines) == 1 and lines[0].startswith("interrupted after 4 frames"), err
     assert [r["index"] for r in csv.DictReader(c.open())] == ["0", "1", "2", "3"]
     doc = json.loads(j.read_text())
     assert len(doc["frames"]) == 4 and doc["summary"]["error"] == "interrupted"

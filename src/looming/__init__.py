@@ -16,12 +16,21 @@ The package is one folder per layer (``docs/architecture.md``):
 Importing ``looming`` loads neither matplotlib, typer nor MuJoCo.
 """
 
-from .core.estimator import LoomingEstimator
-from .core.geometry import Camera, CameraPose, Plane, plane_from_slant_tilt
-from .core.methods import DEFAULT_METHOD, available_methods, register_method
-from .core.results import LoomingError, LoomingEstimate, ScaleEstimate, SlantEstimate
-from .paper.method import PaperMethod, looming_eq13
-from .robust.scale import relative_scale
+import importlib
+
+#: the public names and the module each comes from; loaded when first used, so that
+#: ``import looming`` (and the command line's start) costs nothing until a name is needed
+_NAMES = {
+    "LoomingEstimator": ".core.estimator",
+    "Camera": ".core.geometry", "CameraPose": ".core.geometry", "Plane": ".core.geometry",
+    "plane_from_slant_tilt": ".core.geometry",
+    "DEFAULT_METHOD": ".core.methods", "available_methods": ".core.methods", "register_method": ".core.methods",
+    "LoomingError": ".core.results", "LoomingEstimate": ".core.results", "ScaleEstimate": ".core.results",
+    "SlantEstimate": ".core.results",
+    "PaperMethod": ".paper.method", "looming_eq13": ".paper.method",
+    "relative_scale": ".robust.scale",
+    "VideoLoomingEstimator": ".video.estimator",
+}
 
 __version__ = "0.1.0"
 
@@ -45,9 +54,14 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):
-    if name == "VideoLoomingEstimator":  # the video layer, loaded when asked for
-        from .video.estimator import VideoLoomingEstimator
+def __getattr__(name: str):  # noqa: ANN202 - typing is not imported here (start-up time)
+    mod = _NAMES.get(name)
+    if mod is None:
+        raise AttributeError(f"module 'looming' has no attribute {name!r}")
+    value = getattr(importlib.import_module(mod, __name__), name)
+    globals()[name] = value
+    return value
 
-        return VideoLoomingEstimator
-    raise AttributeError(f"module 'looming' has no attribute {name!r}")
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_NAMES))

@@ -12,11 +12,13 @@ share (lists, method specs, progress bars) is in :mod:`looming.cli.common`.
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
 from typing import Sequence
 
 import typer
 
+from ..core import signals
 from ..core.results import LoomingError
 
 app = typer.Typer(
@@ -53,9 +55,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     becomes one line on stderr and exit code 2.
     """
     args = _fill_optional_values(list(sys.argv[1:] if argv is None else argv))
+    signals.reset()
     try:
         # with standalone_mode=False, typer returns the code of a typer.Exit raised in a command
         rv = app(args=args, standalone_mode=False)
+        if signals.received() is not None:  # typer returns 130 for an interrupt it caught
+            return _interrupted()
         if isinstance(rv, int):
             return rv
     except typer.Exit as exc:
@@ -65,21 +70,32 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (LoomingError, ValueError, OSError) as exc:
         typer.echo(f"error: {exc}", err=True)
         return 2
-    except KeyboardInterrupt:
-        typer.echo("interrupted", err=True)
-        return 130
-    except typer.Abort:  # Ctrl-C inside a prompt or a command, as click reports it
-        typer.echo("interrupted", err=True)
-        return 130
-    except Exception as exc:  # usage errors (bad option, missing argument) and the like
-        show = getattr(exc, "show", None)
-        if callable(show) and hasattr(exc, "exit_code"):
-            show()
-            return int(exc.exit_code)
-        raise
+    except (KeyboardInterrupt, typer.Abort):  # Ctrl-C or SIGTERM (click reports them as Abort)
+        return _interrupted()
+    except Exception as exc:  # click's usage errors (a bad option, a missing argument): one line, the command's help named
+        fmt, code = getattr(exc, "format_message", None), getattr(exc, "exit_code", None)
+        if not callable(fmt) or not isinstance(code, int):
+            raise
+        ctx = getattr(exc, "ctx", None)
+        where = f" (see '{ctx.command_path} --help')" if getattr(ctx, "command_path", None) else ""
+        typer.echo(f"error: {fmt()}{where}", err=True)
+        return 2
     return 0
 
 
+def _interrupted() -> int:
+    """One line and 130 (Ctrl-C) or 143 (SIGTERM); later signals ignored."""
+    signals.ignore()
+    if not signals.reported():
+        typer.echo("terminated" if signals.received() == signal.SIGTERM else "interrupted", err=True)
+    return signals.exit_code()
+
+
 def entry() -> None:
-    """Console-script entry point."""
-    sys.exit(main())
+    """Run the command line and exit with its code (the console script is :func:`looming._entry.entry`,
+    which handles signals from before this module is imported)."""
+    signals.install()
+    code = main()
+    if signals.received() is not None:
+        signals.ignore()
+    sys.exit(code)

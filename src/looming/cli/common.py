@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import sys
-from typing import Any
+from pathlib import Path
+from typing import Any, Sequence
 
 from ..core.results import LoomingError
 
-__all__ = ["split_list", "float_list", "check_methods", "stderr_console", "progress_bar"]
+__all__ = ["check_outputs", "split_list", "float_list", "check_methods", "stderr_console", "progress_bar"]
 
 
 def split_list(value: str | None, what: str = "list") -> list[str]:
@@ -75,3 +76,26 @@ def progress_bar(enabled: bool | None, total: int | None, label: str, transient:
     prog.start()
     prog.add_task(label, total=total, status="")
     return prog
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        if a.exists() and b.exists():
+            return a.samefile(b)
+    except OSError:
+        pass
+    return a.resolve() == b.resolve()
+
+
+def check_outputs(inputs: Sequence[tuple[str, Any]], outputs: Sequence[tuple[str, Any]]) -> None:
+    """LoomingError when an output path is one of the inputs (it would be overwritten while it
+    is read) or two outputs are one file; ``(what, path)`` pairs, a ``None`` path is skipped."""
+    ins = [(w, Path(p)) for w, p in inputs if p is not None and str(p) != "" and Path(p).is_file()]
+    outs = [(w, Path(p)) for w, p in outputs if p is not None]
+    for i, (wo, po) in enumerate(outs):
+        for wi, pi in ins:
+            if _same_file(po, pi):
+                raise LoomingError(f"{wo} {po} is the {wi}; it would be overwritten while it is read: give another path")
+        for wo2, po2 in outs[:i]:
+            if _same_file(po, po2):
+                raise LoomingError(f"{wo} and {wo2} are one file ({po}): give each its own path")

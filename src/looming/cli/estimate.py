@@ -15,8 +15,10 @@ from typing import Any, Optional
 
 import typer
 
+from ..core import signals
 from ..core.results import LoomingError
-from .common import check_methods, progress_bar
+from ..core.signals import Terminated
+from .common import check_methods, check_outputs, progress_bar
 
 __all__ = ["register", "parse_fixation", "parse_xy", "parse_grid", "camera_for"]
 
@@ -178,6 +180,8 @@ def estimate(
     fix = parse_fixation(fixation)
     pp = parse_xy(principal_point, "--principal-point") if principal_point is not None else None
     grid_rc = parse_grid(grid) if grid is not None else None
+    check_outputs([("input video", source), ("calibration file", calibration), ("truth file", truth)],
+                  [("--csv", csv_path), ("--json-out", json_out), ("--overlay", overlay), ("--plot", plot)])
     for path, what in ((json_out, "JSON"), (plot, "plot")):
         if path is not None:
             writable_path(path, what)  # fail now, not after the whole video
@@ -238,8 +242,13 @@ def estimate(
         done = {**meta, "complete": error is None}
         if truth_seq is not None:
             done["truth"] = compare_with_truth(records, truth_seq, est.window_px, time_unit)
+        stated = len(src) if hasattr(src, "__len__") else 0
+        if error is None and max_frames is None and stated and len(records) < stated:
+            # a truncated or damaged file: say so (the frames read are all written)
+            done["ended_early"] = {"frames": len(records), "stated_frames": stated}
+            typer.echo(f"warning: the video ended after {len(records)} frames; its container states {stated}", err=True)
         if error is not None:
-            done["error"] = "interrupted" if isinstance(error, KeyboardInterrupt) else str(error)
+            done["error"] = ("terminated" if isinstance(error, Terminated) else "interrupted") if isinstance(error, KeyboardInterrupt) else str(error)
         if json_out is not None:
             write_result_json(json_out, records, done)
         if plot is not None and records:
@@ -253,11 +262,17 @@ def estimate(
     frames = src if max_frames is None else itertools.islice(src, max_frames)
     sinks = [JsonlWriter(sys.stdout)] if jsonl else []
     try:
+        # the console script's signal handling (looming.core.signals) ignores every signal after the
+        # first, so a second Ctrl-C or a SIGTERM cannot cut the writers' finishing (the JSON) short
         records = process_stream(frames, est, csv_w, ov, on_frame=on_frame, finish=finish, sinks=sinks, time_unit=time_unit)
-    except KeyboardInterrupt:
-        # one line and a non-zero exit (typer would turn the interrupt into a *returned* 130)
+    except KeyboardInterrupt as exc:
+        # one line, and the exit code of the signal
         saved = ", ".join(str(p) for p in (csv_path, json_out) if p is not None)
-        raise LoomingError(f"interrupted after {n_done[0]} frames" + (f"; the frames done are in {saved}" if saved else "")) from None
+        what = "terminated" if isinstance(exc, Terminated) else "interrupted"
+        typer.echo(f"{what} after {n_done[0]} frames" + (f"; the frames done are in {saved}" if saved else ""), err=True)
+        signals.ignore()
+        signals.reported(mark=True)
+        raise typer.Exit(signals.exit_code()) from None
     finally:
         src.close()
     if not as_json:

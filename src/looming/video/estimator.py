@@ -56,6 +56,9 @@ from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points
 from .tracking import TrackerConfig
 from .virtual import default_crop_px
 
+#: the reason of every point in a float frame holding NaN or infinite pixels
+NON_FINITE_FRAME = "the frame holds non-finite pixels (NaN or inf)"
+
 __all__ = ["VideoLoomingEstimator", "VideoFrameResult", "TtcWarning"]
 
 _FIXATION_AUTO = "auto"
@@ -303,6 +306,8 @@ class VideoLoomingEstimator:
         t_s = check_time(t_s, self._last_t)
         ctx = FrameContext(frame, self.camera.shape, self.tracker_config)
         self._last_t = t_s
+        if np.issubdtype(ctx.image.dtype, np.floating) and not np.isfinite(ctx.image).all():
+            return self._skip_frame(t_s, NON_FINITE_FRAME)
         primary = self._update_primary(ctx, t_s, slant_rate_rad_s)
         if not self._map_started and (self.n_points or self.grid):
             self._start_map(ctx)
@@ -311,6 +316,21 @@ class VideoLoomingEstimator:
         primary = self._alarm(primary, warnings)
         points = tuple(self._alarm(p, warnings) for p in points)
         res = VideoFrameResult(primary, points, tuple(warnings))
+        self.last_result = res
+        return res
+
+    def _skip_frame(self, t_s: float, reason: str) -> VideoFrameResult:
+        """Every point invalid with ``reason`` in a frame that cannot be measured; no tracker or method sees it
+        (an alarm's run of valid frames is broken by it)."""
+        def skipped(p: FixatedPoint | None, pid: int) -> LoomingEstimate:
+            if p is None:
+                return LoomingEstimate.invalid(t_s, reason, self.method_name, extras={"point_id": pid, "segment": 0})
+            return p._invalid(t_s, reason, None, p.xy)
+
+        warnings: list[TtcWarning] = []
+        primary = self._alarm(skipped(self._primary, 0), warnings)
+        points = tuple(self._alarm(skipped(p, i + 1), warnings) for i, (p, _) in enumerate(self._map))
+        res = VideoFrameResult(primary, points, ())
         self.last_result = res
         return res
 

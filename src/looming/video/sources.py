@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import glob as _glob
 import math
+import os
 import re
 import time
 from dataclasses import dataclass, field
@@ -24,11 +25,18 @@ from ..core.results import LoomingError
 
 __all__ = ["IMAGE_SUFFIXES", "Frame", "ImageSequenceSource", "VideoFileSource", "CameraSource", "open_source", "quiet_opencv"]
 
+# FFmpeg's own log (AV_LOG_QUIET) off unless the user set it: OpenCV reads it once, when FFmpeg
+# first starts, and a damaged file is reported as one line instead of FFmpeg's lines on stderr
+os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
+
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".pgm", ".ppm", ".pnm", ".webp")
 
 
 def quiet_opencv() -> None:
-    """Silence OpenCV's own warnings (they go straight to file descriptor 2)."""
+    """Silence OpenCV's own warnings and FFmpeg's log (they go straight to file descriptor 2;
+    an unreadable file is reported as one line instead).  ``OPENCV_FFMPEG_LOGLEVEL`` set by the
+    user is kept."""
+    os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
     try:
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_SILENT)
     except AttributeError:  # pragma: no cover - older builds
