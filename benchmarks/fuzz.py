@@ -43,6 +43,13 @@ def bad_command_lines(tmp: Path) -> list[list[str]]:
 
     for i in range(3):
         cv2.imwrite(str(frames / f"{i:03d}.png"), (np.random.default_rng(i).random((96, 128)) * 255).astype(np.uint8))
+    cal = tmp / "cal.yaml"
+    cal.write_text("image_width: 128\nimage_height: 96\ncamera_matrix:\n  rows: 3\n  cols: 3\n  data: [200, 0, 64, 0, 200, 48, 0, 0, 1]\n")
+    video = tmp / "v.avi"
+    vw = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10, (128, 96))
+    for i in range(3):
+        vw.write(cv2.cvtColor(cv2.imread(str(frames / f"{i:03d}.png"), cv2.IMREAD_GRAYSCALE), cv2.COLOR_GRAY2BGR))
+    vw.release()
     ro = notvideo  # a file where a folder is wanted: nothing can be written below it (even as root)
     lines: list[list[str]] = []
     # experiment approach
@@ -61,7 +68,8 @@ def bad_command_lines(tmp: Path) -> list[list[str]]:
     # bench
     for opt, val in [("--methods", "nosuch"), ("--conditions", "fog"), ("--slants", "a,b"), ("--slants", "100"), ("--end-mm", "2000"), ("--end-mm", "-1"),
                      ("--methods", "horn:bogus=1"), ("--methods", "ecc_affine:gauss_filt_size=4"), ("--textures", ","), ("--textures", "nope"),
-                     ("--redraw-fraction", "2"), ("--threads", "0"), ("--out", str(ro / "x")), ("--real", "/no/such/folder"), ("--real", str(frames))]:
+                     ("--redraw-fraction", "2"), ("--threads", "0"), ("--out", str(ro / "x")), ("--real", "/no/such/folder"), ("--real", str(frames)),
+                     ("--workers", "0"), ("--workers", "abc"), ("--real-window-px", "3"), ("--conditions", ","), ("--slants", "nan")]:
         lines.append(["bench", opt, val])
     # estimate
     for extra in [[str(tmp / "missing.mp4")], [str(notvideo)], [str(empty)], [str(frames), "--focal-px", "-3"], [str(frames), "--focal-px", "nan"],
@@ -71,18 +79,32 @@ def bad_command_lines(tmp: Path) -> list[list[str]]:
                   [str(frames), "--fps", "0"], [str(frames), "--fps", "-2"], [str(frames), "--fps", "nan"], [str(frames), "--max-frames", "0"],
                   [str(frames), "--csv", str(ro / "a.csv")], [str(frames), "--json-out", str(ro / "a.json")], [str(frames), "--plot", str(ro / "a.png")],
                   [str(frames), "--overlay", str(ro / "a.mp4")], [str(frames / "000.png"), "--csv", str(frames / "000.png")],
-                  [str(tmp / "*.nothing")], ["99"]]:
+                  [str(tmp / "*.nothing")], ["99"],
+                  # the options of the looming map, alarms, calibration and outputs
+                  [str(frames), "--grid", "0x3"], [str(frames), "--grid", "3by4"], [str(frames), "--grid", "100x2"], [str(frames), "--points", "-1"],
+                  [str(frames), "--points", "4", "--grid", "2x2"], [str(frames), "--warn-ttc", "0"], [str(frames), "--warn-ttc", "nan"],
+                  [str(frames), "--warn-frames", "0"], [str(frames), "--calibration", str(tmp / "nope.yaml")], [str(frames), "--calibration", str(notvideo)],
+                  [str(frames), "--calibration", str(cal), "--focal-px", "300"], [str(frames), "--principal-point", "x,y"],
+                  [str(frames), "--principal-point", "5000,20"], [str(frames), "--truth", str(tmp / "nope.json")], [str(frames), "--truth", str(notvideo)],
+                  [str(frames), "--json", "--jsonl"], [str(frames), "--map-window-px", "3", "--points", "2"],
+                  [str(video), "--csv", str(video)], [str(video), "--json-out", str(video)], [str(video), "--overlay", str(video)],
+                  [str(video), "--plot", str(video)], [str(frames), "--csv", str(tmp / "same.out"), "--json-out", str(tmp / "same.out")],
+                  [str(frames), "--method", "horn:levels=0"], [str(frames), "--method", "flow_divergence:bogus=2"], [str(frames), "--window-px", "abc"]]:
         lines.append(["estimate", *extra])
     # simulate
     for opt, val in [("--episodes", "0"), ("--episodes", "-3"), ("--obstacles", "x"), ("--obstacles", "9-3"), ("--obstacles", "1000"), ("--perception", "psychic"),
-                     ("--method", "nope"), ("--method", "robust:history=abc"), ("--plot", str(tmp / "top.txt")), ("--video", str(tmp / "v.avi")), ("--seed", "abc")]:
+                     ("--method", "nope"), ("--method", "robust:history=abc"), ("--plot", str(tmp / "top.txt")), ("--video", str(tmp / "v.avi")), ("--seed", "abc"),
+                     ("--world", "moon"), ("--camera-noise", "-1"), ("--camera-blur", "nan"), ("--workers", "0"), ("--time-limit", "-1"),
+                     ("--method", "paper:average=2.5"), ("--plot", str(ro / "top.png")), ("--perception", "")]:
         lines.append(["simulate", opt, val])
     # evaluate
     for extra in [[str(tmp / "nope")], [str(frames)], [str(KITTI), "--methods", "nope"], [str(KITTI), "--mode", "sideways"], [str(KITTI), "--window-px", "5000"],
-                  [str(KITTI), "--max-frames", "1"], [str(KITTI), "--out", str(ro / "x")], [str(KITTI), "--methods", "paper:average=abc"]]:
+                  [str(KITTI), "--max-frames", "1"], [str(KITTI), "--out", str(ro / "x")], [str(KITTI), "--methods", "paper:average=abc"],
+                  [str(KITTI), "--methods", ","], [str(KITTI), "--window-px", "abc"], [str(KITTI), "--mode", ""], [str(notvideo)]]:
         lines.append(["evaluate", *extra])
     # the top level
-    lines += [["nosuchcommand"], ["experiment", "nosuch"], ["estimate"], ["evaluate"], ["--nosuchflag"]]
+    lines += [["nosuchcommand"], ["experiment", "nosuch"], ["estimate"], ["evaluate"], ["--nosuchflag"], ["experiment", "approach", "extra"],
+              ["demo", "--nosuch"], ["bench", "--json", "--nosuch"]]
     return lines
 
 
@@ -104,7 +126,7 @@ def run_cli(lines: list[list[str]]) -> tuple[collections.Counter, list[str]]:
             outcome = "exit 0"
         elif r.returncode != 2:
             outcome = f"exit {r.returncode}"
-        elif argv[0] not in ("nosuchcommand", "--nosuchflag") and argv[-1] not in ("nosuch",) and len(err) != 1:
+        elif len(err) != 1:
             outcome = "not one line"
         else:
             outcome = "exit 2, one line"

@@ -182,7 +182,7 @@ def estimate(
     grid_rc = parse_grid(grid) if grid is not None else None
     check_outputs([("input video", source), ("calibration file", calibration), ("truth file", truth)],
                   [("--csv", csv_path), ("--json-out", json_out), ("--overlay", overlay), ("--plot", plot)])
-    for path, what in ((json_out, "JSON"), (plot, "plot")):
+    for path, what in ((csv_path, "CSV"), (json_out, "JSON"), (overlay, "overlay video"), (plot, "plot")):
         if path is not None:
             writable_path(path, what)  # fail now, not after the whole video
     truth_seq = load_truth(truth) if truth is not None else None
