@@ -23,7 +23,7 @@ $(VENV)/.stamp-deb:
 $(VENV)/.stamp-py: pyproject.toml $(VENV)/.stamp-deb
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[sim,test,cluster]"
+	$(PY) -m pip install -q -e ".[sim,test,cluster,robotics]"
 	@touch $@
 
 venv deps: $(VENV)/.stamp-py

@@ -1,0 +1,688 @@
+"""Robotics logs: camera frames from ROS bags and MCAP files in, the results out as MCAP topics.
+
+Reading (:func:`open_robotics`, :class:`RoboticsSource`): a ROS 1 ``.bag``,
+a rosbag2 recording (its folder with ``metadata.yaml``, or one ``.db3`` or
+``.mcap`` storage file) through ``rosbags``; a plain ``.mcap`` file through
+``mcap`` (ROS 2 CDR messages with ``ros2msg`` schemas, ROS 1 messages, or
+Foxglove's JSON ``foxglove.RawImage`` / ``foxglove.CompressedImage`` /
+``foxglove.CameraCalibration``).  One image topic (``sensor_msgs/Image`` in
+``mono8``, ``mono16``, ``rgb8``, ``bgr8``, ``rgba8``, ``bgra8`` and their
+``8UC1``/``8UC3``/``8UC4``/``16UC1`` names, or ``sensor_msgs/CompressedImage``
+decoded by ``cv2.imdecode``) is read one message at a time, each frame timed
+by its header stamp (the log time when the stamps are all zero), relative
+to the first frame's; a frame whose stamp is not after the previous one's is
+skipped and counted.  The calibration comes from the matching ``camera_info``
+topic (the image topic's namespace, else the only one in the file, or the one
+named), its first message: ``K``, ``D`` (``plumb_bob``, ``rational_polynomial``)
+and the image size, as a :class:`~looming.video.calibration.CameraCalibration`.
+
+Writing (:class:`McapResultSink`): a :class:`~looming.video.writers.RecordSink`
+that writes, per frame and at the input frame's stamp, ``/looming/points``
+(JSON, a JSON schema: the primary point's looming, time to contact and
+validity, and every point's), ``/looming/warnings`` (``foxglove.Log``, one per
+warning of ``--warn-ttc`` where it begins) and, through :attr:`McapResultSink.overlay`,
+``/looming/overlay`` (``foxglove.CompressedImage``, JPEG).  Chunks are
+flushed every few frames and the file is finished in :meth:`McapResultSink.close`,
+which :func:`looming.video.process_stream` calls whatever stops the loop.
+
+``rosbags`` and ``mcap`` (``pip install 'looming[robotics]'``) are imported
+only inside the functions here.
+"""
+
+from __future__ import annotations
+
+import base64
+import itertools
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Iterator
+
+import cv2
+import numpy as np
+
+from ..core.io import writable_path
+from ..core.results import LoomingError, json_safe
+from .calibration import CameraCalibration
+from .sources import Frame, _to_rgb, quiet_opencv
+
+__all__ = ["ROBOTICS_SUFFIXES", "TopicInfo", "RoboticsSource", "McapResultSink", "TeeOverlay", "is_robotics_path",
+           "open_robotics", "check_output_path", "list_topics", "format_topics", "calibration_from_camera_info", "decode_image"]
+
+ROBOTICS_SUFFIXES = (".bag", ".mcap", ".db3")
+EXTRA_HINT = "pip install 'looming[robotics]'"
+
+#: message type (``/msg/`` dropped) -> kind
+_KINDS = {
+    "sensor_msgs/Image": "image",
+    "sensor_msgs/CompressedImage": "compressed",
+    "sensor_msgs/CameraInfo": "camera_info",
+    "foxglove.RawImage": "image",
+    "foxglove.CompressedImage": "compressed",
+    "foxglove.CameraCalibration": "camera_info",
+}
+
+#: raw image encoding -> (dtype, channels, conversion to RGB(A) or None)
+_ENCODINGS = {
+    "mono8": (np.uint8, 1, None),
+    "8uc1": (np.uint8, 1, None),
+    "mono16": (np.uint16, 1, None),
+    "16uc1": (np.uint16, 1, None),
+    "rgb8": (np.uint8, 3, None),
+    "bgr8": (np.uint8, 3, cv2.COLOR_BGR2RGB),
+    "8uc3": (np.uint8, 3, cv2.COLOR_BGR2RGB),
+    "rgba8": (np.uint8, 4, None),
+    "bgra8": (np.uint8, 4, cv2.COLOR_BGRA2RGBA),
+    "8uc4": (np.uint8, 4, cv2.COLOR_BGRA2RGBA),
+}
+_ENCODING_NAMES = "mono8, mono16, rgb8, bgr8, rgba8, bgra8, 8UC1, 8UC3, 8UC4, 16UC1"
+
+
+def _msgtype(name: str | None) -> str:
+    return (name or "?").replace("/msg/", "/")
+
+
+def is_robotics_path(spec: str | os.PathLike) -> bool:
+    """Whether ``spec`` names a ROS bag or MCAP file (by its suffix) or a rosbag2 folder (with ``metadata.yaml``)."""
+    p = Path(spec)
+    if p.suffix.lower() in ROBOTICS_SUFFIXES and not p.is_dir():
+        return True
+    return p.is_dir() and (p / "metadata.yaml").is_file()
+
+
+def _need_extra() -> None:
+    try:
+        import mcap  # noqa: F401
+        import rosbags  # noqa: F401
+    except ImportError:
+        raise LoomingError(f"reading ROS bags and MCAP files needs the robotics extra: {EXTRA_HINT}") from None
+
+
+@dataclass(frozen=True)
+class TopicInfo:
+    """One topic of a bag: its name, message type (``pkg/Type`` or ``foxglove.Name``), message count and kind
+    (``"image"``, ``"compressed"``, ``"camera_info"`` or ``""``)."""
+
+    name: str
+    msgtype: str
+    count: int
+    encoding: str = ""
+
+    @property
+    def kind(self) -> str:
+        return _KINDS.get(self.msgtype, "")
+
+    @property
+    def is_image(self) -> bool:
+        return self.kind in ("image", "compressed")
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# the two readers: rosbags (ROS 1 bags, rosbag2 folders and storage files) and mcap (plain MCAP files)
+
+
+class _RosbagsBackend:
+    def __init__(self, path: Path) -> None:
+        from rosbags.highlevel import AnyReader
+        from rosbags.typesys import Stores, get_typestore
+
+        store = get_typestore(Stores.ROS1_NOETIC if path.suffix == ".bag" else Stores.ROS2_HUMBLE)
+        self._reader = AnyReader([path], default_typestore=store)
+        self._reader.open()
+
+    def topics(self) -> list[TopicInfo]:
+        return [TopicInfo(name, _msgtype(t.msgtype), int(t.msgcount)) for name, t in self._reader.topics.items()]
+
+    def messages(self, topic: str) -> Iterator[tuple[int, dict[str, Any]]]:
+        conns = [c for c in self._reader.connections if c.topic == topic]
+        for conn, log_ns, raw in self._reader.messages(connections=conns):
+            yield int(log_ns), _ros_fields(self._reader.deserialize(raw, conn.msgtype))
+
+    def close(self) -> None:
+        if self._reader is not None:
+            self._reader.close()
+            self._reader = None
+
+
+class _McapBackend:
+    def __init__(self, path: Path) -> None:
+        from mcap.reader import make_reader
+
+        from mcap.exceptions import McapError
+
+        self._fh = open(path, "rb")
+        self.truncated = False
+        try:
+            self._reader = make_reader(self._fh)
+            try:
+                self._summary = self._reader.get_summary()
+            except (McapError, EOFError, OSError):  # no readable footer: a file cut short
+                self._summary = None
+                self.truncated = True
+            self._stores: dict[str, Any] = {}
+            self._topics = self._list()
+        except BaseException:
+            self._fh.close()
+            raise
+
+    def _iter(self, topics: list[str] | None = None) -> Iterator[tuple[Any, Any, Any]]:
+        """The messages (of ``topics``) in log time order; of a file without a summary, in file order up to where it was cut."""
+        from mcap.exceptions import McapError
+        from mcap.reader import NonSeekingReader
+
+        if not self.truncated:
+            yield from self._reader.iter_messages(topics=topics)
+            return
+        self._fh.seek(0)
+        it = NonSeekingReader(self._fh).iter_messages(topics=topics, log_time_order=False)  # in file order: one at a time
+        while True:
+            try:
+                item = next(it)
+            except StopIteration:
+                return
+            except (McapError, EOFError):  # the record where the file was cut
+                return
+            yield item
+
+    def _list(self) -> list[TopicInfo]:
+        s = self._summary
+        if s is not None and s.statistics is not None:
+            counts = dict(s.statistics.channel_message_counts)
+            chans = list(s.channels.values())
+            schemas = s.schemas
+        else:  # no summary (a file whose writer never finished): count by reading it once
+            counts, chans, schemas = {}, {}, {}
+            for schema, channel, _ in self._iter():
+                counts[channel.id] = counts.get(channel.id, 0) + 1
+                chans[channel.id] = channel
+                if schema is not None:
+                    schemas[schema.id] = schema
+            chans = list(chans.values())
+        out: dict[str, TopicInfo] = {}
+        for ch in chans:
+            sch = schemas.get(ch.schema_id)
+            name = _msgtype(sch.name if sch is not None else "")
+            prev = out.get(ch.topic)
+            out[ch.topic] = TopicInfo(ch.topic, name, counts.get(ch.id, 0) + (prev.count if prev else 0), ch.message_encoding)
+        return list(out.values())
+
+    def topics(self) -> list[TopicInfo]:
+        return self._topics
+
+    def _store(self, encoding: str) -> Any:
+        from rosbags.typesys import Stores, get_typestore
+
+        if encoding not in self._stores:
+            self._stores[encoding] = get_typestore(Stores.ROS1_NOETIC if encoding == "ros1" else Stores.ROS2_HUMBLE)
+        return self._stores[encoding]
+
+    def _decode(self, schema: Any, channel: Any, data: bytes) -> dict[str, Any]:
+        enc = channel.message_encoding
+        if enc == "json":
+            return _json_fields(json.loads(data))
+        if enc not in ("cdr", "ros1"):
+            raise LoomingError(f"topic {channel.topic}: message encoding {enc!r} is not supported (cdr, ros1 or json)")
+        store = self._store(enc)
+        typename = schema.name if schema is not None else ""
+        if "/msg/" not in typename:
+            typename = typename.replace("/", "/msg/", 1)
+        if typename not in store.fielddefs and schema is not None and schema.data:
+            from rosbags.typesys import get_types_from_msg
+
+            store.register(get_types_from_msg(schema.data.decode(), typename))
+        msg = store.deserialize_cdr(data, typename) if enc == "cdr" else store.deserialize_ros1(data, typename)
+        return _ros_fields(msg)
+
+    def messages(self, topic: str) -> Iterator[tuple[int, dict[str, Any]]]:
+        for schema, channel, message in self._iter([topic]):
+            yield int(message.log_time), self._decode(schema, channel, message.data)
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def _ros_fields(msg: Any) -> dict[str, Any]:
+    """A deserialised ROS message as the fields used here (lower-case names: ROS 1's ``K``, ``D`` too)."""
+    out: dict[str, Any] = {}
+    h = getattr(msg, "header", None)
+    if h is not None:
+        st = h.stamp
+        out["stamp_ns"] = int(st.sec) * 1_000_000_000 + int(getattr(st, "nanosec", getattr(st, "nsec", 0)))
+        out["frame_id"] = str(h.frame_id)
+    for name in ("encoding", "width", "height", "step", "is_bigendian", "data", "format", "distortion_model", "k", "d", "K", "D"):
+        if hasattr(msg, name):
+            out[name.lower()] = getattr(msg, name)
+    return out
+
+
+def _json_fields(obj: dict[str, Any]) -> dict[str, Any]:
+    """A Foxglove JSON message (RawImage, CompressedImage, CameraCalibration) as the same fields."""
+    ts = obj.get("timestamp") or {}
+    out = {"stamp_ns": int(ts.get("sec", 0)) * 1_000_000_000 + int(ts.get("nsec", 0)), "frame_id": str(obj.get("frame_id", ""))}
+    for name in ("encoding", "width", "height", "step", "format", "distortion_model"):
+        if name in obj:
+            out[name] = obj[name]
+    if "data" in obj:
+        out["data"] = np.frombuffer(base64.b64decode(obj["data"]), dtype=np.uint8)
+    for name in ("K", "D"):
+        if name in obj:
+            out[name.lower()] = obj[name]
+    out["is_bigendian"] = False
+    return out
+
+
+def _open_backend(path: Path) -> _RosbagsBackend | _McapBackend:
+    _need_extra()
+    from mcap.exceptions import McapError
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as Reader1Error
+    from rosbags.rosbag2 import ReaderError as Reader2Error
+
+    if not path.exists():
+        raise LoomingError(f"no such bag or MCAP file: {path}")
+    if path.is_file() and path.stat().st_size == 0:
+        raise LoomingError(f"{path} is empty")
+    try:
+        if path.suffix.lower() == ".mcap" and path.is_file():
+            return _McapBackend(path)
+        return _RosbagsBackend(path)
+    except (AnyReaderError, Reader1Error, Reader2Error, McapError, EOFError, OSError, ValueError, KeyError) as exc:
+        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise LoomingError(f"cannot read {path}: not a ROS bag or MCAP file, or corrupt ({msg[:160]})") from None
+
+
+def list_topics(path: str | os.PathLike) -> list[TopicInfo]:
+    """The topics of a bag or MCAP file, by name."""
+    backend = _open_backend(Path(path))
+    try:
+        return sorted(backend.topics(), key=lambda t: t.name)
+    finally:
+        backend.close()
+
+
+def format_topics(topics: list[TopicInfo]) -> str:
+    """One line per topic: name, type, message count and what it is to ``looming estimate``."""
+    if not topics:
+        return "no topics"
+    w1 = max(len(t.name) for t in topics)
+    w2 = max(len(t.msgtype) for t in topics)
+    return "\n".join(f"{t.name:<{w1}}  {t.msgtype:<{w2}}  {t.count:>7d}  {t.kind}".rstrip() for t in topics)
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# messages to frames and calibrations
+
+
+def decode_image(fields: dict[str, Any], kind: str, topic: str = "") -> np.ndarray:
+    """The picture of an image message: grey, RGB or RGBA (uint8 or uint16), as the other sources give it."""
+    where = f"topic {topic}: " if topic else ""
+    data = np.asarray(fields.get("data", b""), dtype=np.uint8).ravel()
+    if kind == "compressed":
+        quiet_opencv()
+        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+        if img is None:
+            raise LoomingError(f"{where}cannot decode a compressed image (format {fields.get('format', '')!r}; jpeg and png are)")
+        return _to_rgb(img)
+    enc = str(fields.get("encoding", ""))
+    spec = _ENCODINGS.get(enc.lower())
+    if spec is None:
+        raise LoomingError(f"{where}image encoding {enc!r} is not supported ({_ENCODING_NAMES})")
+    dtype, ch, conv = spec
+    h, w = int(fields.get("height", 0)), int(fields.get("width", 0))
+    item = np.dtype(dtype).itemsize
+    row = w * ch * item
+    step = int(fields.get("step", 0)) or row
+    if h <= 0 or w <= 0 or step < row or data.size < (h - 1) * step + row:
+        raise LoomingError(f"{where}image of {w} x {h} {enc} has {data.size} bytes of data (step {step}): truncated or malformed")
+    if data.size < h * step:
+        data = np.concatenate([data, np.zeros(h * step - data.size, np.uint8)])
+    rows = data[: h * step].reshape(h, step)[:, :row]
+    big = bool(fields.get("is_bigendian", False))
+    img = np.ascontiguousarray(rows).view(np.dtype(dtype).newbyteorder(">" if big else "<")).astype(dtype)
+    img = img.reshape(h, w) if ch == 1 else img.reshape(h, w, ch)
+    return cv2.cvtColor(img, conv) if conv is not None else img
+
+
+def calibration_from_camera_info(fields: dict[str, Any], source: str = "camera_info") -> CameraCalibration | None:
+    """A ``camera_info`` message as a :class:`CameraCalibration`; None for an uncalibrated camera (``K`` all zero).
+
+    Raises LoomingError for a distortion model other than ``plumb_bob`` / ``rational_polynomial``.
+    """
+    K = np.asarray(fields.get("k", ()), dtype=np.float64).ravel()
+    if K.size != 9:
+        raise LoomingError(f"{source}: K has {K.size} numbers, a camera matrix has 9")
+    if not np.any(K):
+        return None
+    model = str(fields.get("distortion_model", "") or "")
+    D = np.asarray(fields.get("d", ()), dtype=np.float64).ravel()
+    if model.lower() not in ("plumb_bob", "rational_polynomial", "") and np.any(D):
+        raise LoomingError(f"{source}: distortion_model {model!r} is not supported (plumb_bob or rational_polynomial)")
+    w, h = int(fields.get("width", 0) or 0), int(fields.get("height", 0) or 0)
+    size = (w, h) if w > 0 and h > 0 else (None, None)
+    return CameraCalibration(size[0], size[1], K.reshape(3, 3), D if np.any(D) else np.zeros(0), source)
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# the source
+
+
+def _pick_topics(topics: list[TopicInfo], path: Path, topic: str | None, info_topic: str | None) -> tuple[TopicInfo, TopicInfo | None]:
+    by_name = {t.name: t for t in topics}
+    images = sorted(t.name for t in topics if t.is_image)
+    listing = ", ".join(images) if images else "none"
+    if topic is None:
+        if not images:
+            raise LoomingError(f"{path} holds no image topic (sensor_msgs/Image or CompressedImage); see --list-topics")
+        if len(images) > 1:
+            raise LoomingError(f"{path} has {len(images)} image topics: give --topic (one of {listing})")
+        topic = images[0]
+    if topic not in by_name:
+        raise LoomingError(f"no topic {topic} in {path}; image topics: {listing}")
+    img = by_name[topic]
+    if not img.is_image:
+        raise LoomingError(f"topic {topic} is {img.msgtype}, not an image (sensor_msgs/Image or CompressedImage); image topics: {listing}")
+    infos = sorted(t.name for t in topics if t.kind == "camera_info")
+    if info_topic is not None:
+        if info_topic not in by_name:
+            raise LoomingError(f"no topic {info_topic} in {path}; camera_info topics: {', '.join(infos) or 'none'}")
+        if by_name[info_topic].kind != "camera_info":
+            raise LoomingError(f"topic {info_topic} is {by_name[info_topic].msgtype}, not a camera_info")
+        return img, by_name[info_topic]
+    same = topic.rsplit("/", 1)[0] + "/camera_info"
+    if same in infos:
+        return img, by_name[same]
+    if len(infos) == 1:
+        return img, by_name[infos[0]]
+    return img, None
+
+
+class RoboticsSource:
+    """The frames of one image topic of a bag or MCAP file, one message at a time, timed by their header stamps.
+
+    Like the other sources: ``width``, ``height``, ``fps`` (the topic's mean
+    rate, for an overlay video), ``time_unit`` (``"s"``), ``description``,
+    ``len()`` (the topic's message count), iteration yielding
+    :class:`~looming.video.sources.Frame` values and ``close()``.  Also
+    ``calibration`` (from ``camera_info``, or None), ``t0_ns`` (the stamp
+    that ``t_s = 0`` is), ``frame_id``, ``clock`` (``"header stamp"`` or
+    ``"log time"``), ``skipped`` (frames dropped for a stamp not after the
+    previous one) and :meth:`meta` for the JSON summary.
+    """
+
+    def __init__(self, path: str | os.PathLike, topic: str | None = None, camera_info_topic: str | None = None) -> None:
+        self.path = Path(path)
+        self._backend = _open_backend(self.path)
+        try:
+            self._open(topic, camera_info_topic)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, topic: str | None, camera_info_topic: str | None) -> None:
+        img, info = _pick_topics(self._backend.topics(), self.path, topic, camera_info_topic)
+        self.topic, self.kind, self._count = img.name, img.kind, img.count
+        self.camera_info_topic = info.name if info is not None else None
+        self.calibration: CameraCalibration | None = None
+        if info is not None:
+            gen = self._backend.messages(info.name)
+            try:
+                first = next(gen, None)
+            finally:
+                gen.close()
+            if first is not None:
+                self.calibration = calibration_from_camera_info(first[1], f"camera_info {info.name}")
+        self.skipped = 0
+        self._gen = self._messages()
+        first_msg = next(self._gen, None)
+        if first_msg is None:
+            raise LoomingError(f"topic {self.topic} in {self.path} holds no messages")
+        log_ns, fields = first_msg
+        self.clock = "header stamp" if fields.get("stamp_ns", 0) > 0 else "log time"
+        self.t0_ns = self._stamp(log_ns, fields)
+        self.frame_id = str(fields.get("frame_id", ""))
+        self._first = (self.t0_ns, decode_image(fields, self.kind, self.topic))
+        self.height, self.width = self._first[1].shape[:2]
+        self.time_unit = "s"
+        self._ahead = next(self._gen, None)  # the second message, for the nominal frame rate
+        dt = (self._stamp(*self._ahead) - self.t0_ns) / 1e9 if self._ahead is not None else 0.0
+        self.fps: float | None = 1.0 / dt if dt > 0 else None
+        self.description = f"{self.path} topic {self.topic}"
+
+    def _stamp(self, log_ns: int, fields: dict[str, Any]) -> int:
+        return int(fields.get("stamp_ns", 0)) if self.clock == "header stamp" else int(log_ns)
+
+    def _messages(self) -> Iterator[tuple[int, dict[str, Any]]]:
+        yield from self._backend.messages(self.topic)
+
+    def __len__(self) -> int:
+        return self._count
+
+    def meta(self) -> dict[str, Any]:
+        """What the JSON summary says of the input."""
+        return {"topic": self.topic, "camera_info_topic": self.camera_info_topic, "clock": self.clock,
+                "stamp_origin_ns": self.t0_ns, "skipped_frames": self.skipped}
+
+    def __iter__(self) -> Iterator[Frame]:
+        if self._first is None:
+            return
+        t_ns, img = self._first
+        self._first = None
+        i, last = 0, t_ns
+        yield Frame(index=0, t_s=0.0, image=img, name=str(t_ns))
+        ahead, self._ahead = self._ahead, None
+        for log_ns, fields in itertools.chain([ahead] if ahead is not None else [], self._gen):
+            t_ns = self._stamp(log_ns, fields)
+            if t_ns <= last:  # a repeated or earlier stamp: time would not increase
+                self.skipped += 1
+                continue
+            img = decode_image(fields, self.kind, self.topic)
+            if img.shape[:2] != (self.height, self.width):
+                raise LoomingError(f"frame {i + 1} of {self.topic} is {img.shape[1]} x {img.shape[0]} but the first is {self.width} x {self.height}")
+            i, last = i + 1, t_ns
+            yield Frame(index=i, t_s=(t_ns - self.t0_ns) / 1e9, image=img, name=str(t_ns))
+
+    def close(self) -> None:
+        self._first = None
+        gen, self._gen = getattr(self, "_gen", None), None
+        if gen is not None:
+            gen.close()
+        if self._backend is not None:
+            self._backend.close()
+            self._backend = None
+
+
+def check_output_path(out: str | os.PathLike, source: str | os.PathLike) -> Path:
+    """Refuse an MCAP output that would overwrite its input (the file, or a file of the rosbag2 folder)."""
+    o, src = Path(out).resolve(), Path(source).resolve()
+    if o == src or (src.is_dir() and src in o.parents and o.suffix.lower() in ROBOTICS_SUFFIXES and o.exists()):
+        raise LoomingError(f"--out-mcap {out} is the input {source}: give another path")
+    return writable_path(out, "MCAP")
+
+
+def open_robotics(path: str | os.PathLike, topic: str | None = None, camera_info_topic: str | None = None) -> RoboticsSource:
+    """Open one image topic of a bag or MCAP file (the only one when ``topic`` is None)."""
+    return RoboticsSource(path, topic, camera_info_topic)
+
+
+# ---------------------------------------------------------------------------------------------------------------------
+# the results as MCAP
+
+_TIME = {"type": "object", "title": "time", "properties": {"sec": {"type": "integer", "minimum": 0},
+                                                          "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999}}}
+_NUM = {"type": ["number", "null"]}
+_POINT = {
+    "type": "object",
+    "properties": {
+        "id": {"type": "integer", "description": "0 the primary point, 1.. the looming map's"},
+        "looming_per_s": {**_NUM, "description": "looming -(dR/dt)/R, 1/s (null when not valid)"},
+        "ttc_s": {**_NUM, "description": "time to contact, s (null when none)"},
+        "valid": {"type": "boolean"},
+        "reason": {"type": "string"},
+        "x": _NUM, "y": _NUM,
+        "segment": {"type": "integer"},
+        "warning": {"type": "boolean"},
+    },
+}
+POINTS_SCHEMA = {
+    "title": "looming.FrameLooming",
+    "description": "Looming and time to contact of the tracked points in one camera frame",
+    "type": "object",
+    "properties": {
+        "timestamp": {**_TIME, "description": "header stamp of the camera frame"},
+        "frame_id": {"type": "string"},
+        "index": {"type": "integer"},
+        "t_s": {"type": "number", "description": "seconds since the first frame"},
+        **{k: v for k, v in _POINT["properties"].items() if k != "id"},
+        "slant_deg": _NUM,
+        "points": {"type": "array", "items": _POINT},
+    },
+}
+LOG_SCHEMA = {
+    "title": "foxglove.Log",
+    "description": "A log message",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "level": {"type": "integer", "description": "3: WARNING"},
+        "message": {"type": "string"},
+        "name": {"type": "string"},
+        "file": {"type": "string"},
+        "line": {"type": "integer", "minimum": 0},
+        "point": {"type": "integer"}, "index": {"type": "integer"}, "t_s": {"type": "number"}, "ttc_s": _NUM, "x": _NUM, "y": _NUM,
+    },
+}
+IMAGE_SCHEMA = {
+    "title": "foxglove.CompressedImage",
+    "description": "A compressed image",
+    "type": "object",
+    "properties": {
+        "timestamp": _TIME,
+        "frame_id": {"type": "string"},
+        "data": {"type": "string", "contentEncoding": "base64"},
+        "format": {"type": "string"},
+    },
+}
+TOPICS = {"points": "/looming/points", "warnings": "/looming/warnings", "overlay": "/looming/overlay"}
+
+
+def _time(ns: int) -> dict[str, int]:
+    return {"sec": int(ns // 1_000_000_000), "nsec": int(ns % 1_000_000_000)}
+
+
+def _xy(p: dict[str, Any]) -> tuple[float | None, float | None]:
+    xy = p.get("fixation_xy")
+    return (xy[0], xy[1]) if xy is not None else (None, None)
+
+
+def _point(pid: int, p: dict[str, Any]) -> dict[str, Any]:
+    x, y = _xy(p)
+    return {"id": pid, "looming_per_s": p["looming_per_s"], "ttc_s": p["ttc_s"], "valid": bool(p["valid"]), "reason": p["reason"],
+            "x": x, "y": y, "segment": int(p.get("segment", 0)), "warning": bool(p.get("warning", False))}
+
+
+class McapResultSink:
+    """The frame records as MCAP topics (JSON messages with JSON schemas), at the input frames' stamps.
+
+    ``t0_ns`` is the stamp of ``t_s = 0`` (a :class:`RoboticsSource`'s
+    ``t0_ns``; 0 for other sources: log times are then the seconds of the
+    run); ``frame_id`` is copied into the messages.  :attr:`overlay` is an
+    overlay writer that puts each drawn frame on ``/looming/overlay``.
+    """
+
+    def __init__(self, path: str | os.PathLike, t0_ns: int = 0, frame_id: str = "", flush_every: int = 10,
+                 jpeg_quality: int = 85) -> None:
+        _need_extra()
+        from mcap.writer import CompressionType, Writer
+
+        p = writable_path(path, "MCAP")
+        try:
+            self._fh = open(p, "wb")
+        except OSError as exc:
+            raise LoomingError(f"cannot write MCAP {p}: {exc.strerror}") from None
+        self.path, self.t0_ns, self.frame_id = p, int(t0_ns), frame_id
+        self._w = Writer(self._fh, chunk_size=256 * 1024, compression=CompressionType.ZSTD)
+        self._w.start(profile="", library="looming")
+        self._ch = {}
+        for key, schema in (("points", POINTS_SCHEMA), ("warnings", LOG_SCHEMA), ("overlay", IMAGE_SCHEMA)):
+            sid = self._w.register_schema(schema["title"], "jsonschema", json.dumps(schema).encode())
+            self._ch[key] = self._w.register_channel(TOPICS[key], "json", sid)
+        self._seq = {k: 0 for k in self._ch}
+        self._flush_every, self._quality = max(1, int(flush_every)), int(jpeg_quality)
+        self._log_ns = self.t0_ns
+        self._frames = 0
+        self._prev: dict[int, tuple[bool, int]] = {}
+        self._closed = False
+        self.overlay = _McapOverlay(self)
+
+    def _add(self, key: str, obj: dict[str, Any]) -> None:
+        data = json.dumps(json_safe(obj), allow_nan=False, separators=(",", ":")).encode()
+        self._w.add_message(self._ch[key], log_time=self._log_ns, data=data, publish_time=self._log_ns, sequence=self._seq[key])
+        self._seq[key] += 1
+
+    def write(self, rec: dict[str, Any]) -> None:
+        t_s = float(rec["t_s"])
+        self._log_ns = self.t0_ns + int(round(t_s * 1e9)) if math.isfinite(t_s) else self.t0_ns
+        stamp = _time(self._log_ns)
+        primary = _point(0, rec)
+        points = [primary] + [_point(int(p["id"]), p) for p in rec.get("points") or []]
+        msg = {"timestamp": stamp, "frame_id": self.frame_id, "index": int(rec["index"]), "t_s": t_s,
+               **{k: v for k, v in primary.items() if k != "id"}, "slant_deg": rec.get("slant_deg"), "points": points}
+        self._add("points", msg)
+        for p in points:  # a warning where it begins, as records.warning_events counts them
+            prev = self._prev.get(p["id"], (False, -1))
+            if p["warning"] and not (prev[0] and prev[1] == p["segment"]):
+                ttc = p["ttc_s"]
+                text = f"point {p['id']}: time to contact {ttc:.2f} s" if ttc is not None else f"point {p['id']}: warning"
+                self._add("warnings", {"timestamp": stamp, "level": 3, "message": text, "name": "looming", "file": "", "line": 0,
+                                       "point": p["id"], "index": int(rec["index"]), "t_s": t_s, "ttc_s": ttc, "x": p["x"], "y": p["y"]})
+            self._prev[p["id"]] = (p["warning"], p["segment"])
+        self._frames += 1
+        if self._frames % self._flush_every == 0:
+            self._w.flush()  # a finished chunk on disk: a killed run keeps what was flushed
+
+    def write_overlay(self, bgr: np.ndarray) -> None:
+        ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, self._quality])
+        if not ok:  # pragma: no cover - OpenCV encodes any 8-bit BGR frame
+            raise LoomingError("cannot encode the overlay frame as JPEG")
+        self._add("overlay", {"timestamp": _time(self._log_ns), "frame_id": self.frame_id,
+                              "data": base64.b64encode(buf.tobytes()).decode("ascii"), "format": "jpeg"})
+
+    def close(self) -> None:
+        """Finish the file (summary and index) and close it; again, nothing."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._w.finish()
+        finally:
+            self._fh.close()
+
+
+class _McapOverlay:
+    """The overlay writer of a :class:`McapResultSink` (the sink closes the file)."""
+
+    def __init__(self, sink: McapResultSink) -> None:
+        self._sink = sink
+
+    def write(self, bgr: np.ndarray) -> None:
+        self._sink.write_overlay(bgr)
+
+    def close(self) -> None:
+        pass
+
+
+class TeeOverlay:
+    """One overlay writer that writes each frame to several (an MP4 and an MCAP topic); None ones left out."""
+
+    def __init__(self, *writers: Any) -> None:
+        self._writers = [w for w in writers if w is not None]
+
+    def write(self, bgr: np.ndarray) -> None:
+        for w in self._writers:
+            w.write(bgr)
+
+    def close(self) -> None:
+        for w in self._writers:
+            w.close()
