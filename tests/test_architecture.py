@@ -36,6 +36,8 @@ HEAVY = {
     "mujoco": {"sim/backend.py"},
     "gymnasium": {"sim/env.py", "sim/__init__.py"},
     "ray": {"core/parallel.py"},
+    "rosbags": {"video/robotics.py"},
+    "mcap": {"video/robotics.py"},
 }
 
 
@@ -97,7 +99,8 @@ def test_the_library_loads_no_plotting_cli_or_simulator():
         "looming.baselines.ecc_affine, looming.baselines.flow_divergence, looming.baselines.keypoint_scale, "
         "looming.synthetic, looming.synthetic.conditions, looming.video, looming.evaluation, looming.evaluation.bench, "
         "looming.sim, looming.sim.runs, looming.core.parallel;"
-        "print(sorted(m for m in ('matplotlib', 'typer', 'rich', 'mujoco', 'ray') if m in sys.modules))"
+        "import looming.video.robotics;"
+        "print(sorted(m for m in ('matplotlib', 'typer', 'rich', 'mujoco', 'ray', 'rosbags', 'mcap') if m in sys.modules))"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert r.stdout.strip() == "[]"

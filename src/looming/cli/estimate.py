@@ -117,7 +117,7 @@ def _window_error(exc: LoomingError, window_px: int | None) -> LoomingError:
 
 
 def estimate(
-    source: str = typer.Argument(..., help="video file, folder or glob of images (sorted by name), or camera index"),
+    source: str = typer.Argument(..., help="video file, folder or glob of images (sorted by name), camera index, ROS bag or MCAP file"),
     fixation: str = typer.Option("auto", "--fixation", help="X,Y pixels in the first frame, or auto (of the textured windows near the centre, the one looming most over the first quarter second)"),
     focal_px: Optional[float] = typer.Option(None, "--focal-px", help="focal length in pixels"),
     hfov_deg: Optional[float] = typer.Option(None, "--hfov-deg", help="horizontal field of view in degrees (instead of --focal-px)"),
@@ -142,6 +142,10 @@ def estimate(
     plot: Optional[Path] = typer.Option(None, "--plot", help="write a PNG of looming and time to contact against time"),
     max_frames: Optional[int] = typer.Option(None, "--max-frames", help="stop after this many frames"),
     progress: Optional[bool] = typer.Option(None, "--progress/--no-progress", help="progress bar on stderr (default: on a terminal)"),
+    topic: Optional[str] = typer.Option(None, "--topic", help="image topic of a ROS bag or MCAP file (sensor_msgs/Image or CompressedImage; default: the only one)"),
+    camera_info_topic: Optional[str] = typer.Option(None, "--camera-info-topic", help="camera_info topic of the calibration (default: the image topic's, or the only one)"),
+    list_topics: bool = typer.Option(False, "--list-topics", help="list the topics of a ROS bag or MCAP file and exit"),
+    out_mcap: Optional[Path] = typer.Option(None, "--out-mcap", help="write the results as MCAP: /looming/points, /looming/warnings, /looming/overlay"),
 ) -> None:
     """Looming (1/time to contact) of surface points tracked through a video, image folder or camera."""
     import itertools
@@ -175,6 +179,19 @@ def estimate(
         raise LoomingError(f"--warn-ttc must be a positive number of seconds, got {warn_ttc:g}")
     if warn_frames < 1:
         raise LoomingError(f"--warn-frames must be >= 1, got {warn_frames}")
+    from ..video import robotics
+
+    bag = robotics.is_robotics_path(source)
+    if list_topics or topic is not None or camera_info_topic is not None:
+        if not bag:
+            raise LoomingError(f"--list-topics, --topic and --camera-info-topic are for ROS bags and MCAP files, not {source}")
+        if list_topics:
+            typer.echo(robotics.format_topics(robotics.list_topics(source)))
+            return
+    if bag and fps is not None:
+        raise LoomingError("--fps does not apply to a bag: its frames are timed by their header stamps")
+    if out_mcap is not None:
+        robotics.check_output_path(out_mcap, source)
     fix = parse_fixation(fixation)
     pp = parse_xy(principal_point, "--principal-point") if principal_point is not None else None
     grid_rc = parse_grid(grid) if grid is not None else None
@@ -183,10 +200,16 @@ def estimate(
             writable_path(path, what)  # fail now, not after the whole video
     truth_seq = load_truth(truth) if truth is not None else None
     method = check_methods([method or DEFAULT_METHOD])[0]
-    src = open_source(source, fps=fps)
+    src = robotics.open_robotics(source, topic, camera_info_topic) if bag else open_source(source, fps=fps)
     time_unit = getattr(src, "time_unit", "s")
+    bag_cal = getattr(src, "calibration", None) if focal_px is None and hfov_deg is None and calibration is None else None
+    mcap_w = None
     try:
-        cam, warning = camera_for(src.width, src.height, focal_px, hfov_deg, calibration, pp)
+        if bag_cal is not None:  # the bag's camera_info, unless the command line says otherwise
+            cam, warning = bag_cal.for_size(src.width, src.height), None
+            cam = cam.with_principal_point(*pp) if pp is not None else cam
+        else:
+            cam, warning = camera_for(src.width, src.height, focal_px, hfov_deg, calibration, pp)
         try:
             est = VideoLoomingEstimator(cam, window_px, method, fixation=fix, virtual_fixation=virtual, points=points, grid=grid_rc,
                                         refixate=refixate, warn_ttc_s=warn_ttc, warn_frames=warn_frames, map_window_px=map_window_px)
@@ -200,9 +223,13 @@ def estimate(
         csv_w = CsvFrameWriter(csv_path, n_map) if csv_path is not None else None
         try:
             ov = OverlayWriter(overlay, src.fps or 30.0, src.width, src.height) if overlay is not None else None
+            if out_mcap is not None:
+                mcap_w = robotics.McapResultSink(out_mcap, getattr(src, "t0_ns", 0), getattr(src, "frame_id", ""))
+                ov = robotics.TeeOverlay(ov, mcap_w.overlay)
         except BaseException:
-            if csv_w is not None:
-                csv_w.close()
+            for w in (csv_w, ov):
+                if w is not None:
+                    w.close()
             raise
     except BaseException:
         src.close()
@@ -213,7 +240,7 @@ def estimate(
         "virtual_fixation": virtual, "fixation": fix if fix == "auto" else list(fix), "time_unit": time_unit,
         "principal_point": [round(v, 3) for v in est.camera.principal_point], "refixate": refixate,
     }
-    if calibration is not None:
+    if calibration is not None or bag_cal is not None:
         meta["calibration"] = cal.to_dict()
     if n_map:
         meta["map"] = {**({"grid": list(grid_rc)} if grid_rc else {"points": points}), "window_px": est.map_window_px}
@@ -236,6 +263,8 @@ def estimate(
         if bar is not None:
             bar.stop()
         done = {**meta, "complete": error is None}
+        if bag:
+            done["bag"] = src.meta()
         if truth_seq is not None:
             done["truth"] = compare_with_truth(records, truth_seq, est.window_px, time_unit)
         if error is not None:
@@ -251,15 +280,17 @@ def estimate(
             typer.echo(json.dumps(result_document(records, done), indent=2))
 
     frames = src if max_frames is None else itertools.islice(src, max_frames)
-    sinks = [JsonlWriter(sys.stdout)] if jsonl else []
+    sinks = ([JsonlWriter(sys.stdout)] if jsonl else []) + ([mcap_w] if mcap_w is not None else [])
     try:
         records = process_stream(frames, est, csv_w, ov, on_frame=on_frame, finish=finish, sinks=sinks, time_unit=time_unit)
     except KeyboardInterrupt:
         # one line and a non-zero exit (typer would turn the interrupt into a *returned* 130)
-        saved = ", ".join(str(p) for p in (csv_path, json_out) if p is not None)
+        saved = ", ".join(str(p) for p in (csv_path, json_out, out_mcap) if p is not None)
         raise LoomingError(f"interrupted after {n_done[0]} frames" + (f"; the frames done are in {saved}" if saved else "")) from None
     finally:
         src.close()
+    if getattr(src, "skipped", 0):
+        typer.echo(f"warning: {src.skipped} frames of {src.topic} skipped: their header stamp is not after the previous frame's", err=True)
     if not as_json:
         typer.echo(_summary_line(summarize_records(records), est.method_name, time_unit), err=jsonl)
 
