@@ -334,6 +334,12 @@ def test_list_topics_and_choosing_the_topic(frames, tmp_path, capsys):
     # a camera_info topic named on the command line
     src1 = write_ros1(tmp_path / "one.bag", frames[:3])
     assert _json_run(src1, capsys, "--camera-info-topic", INFO)["summary"]["bag"]["camera_info_topic"] == INFO
+    s = robotics.open_robotics(src1)  # the API: like the other sources, its rate from the first two stamps (an overlay MP4's)
+    try:
+        assert (s.width, s.height, len(s), s.fps, s.frame_id) == (CAM.width, CAM.height, 3, pytest.approx(FPS), "cam_optical")
+        assert [f.t_s for f in s] == [0.0, 0.2, 0.4]
+    finally:
+        s.close()
 
 
 def test_foxglove_json_images_in_a_plain_mcap(frames, tmp_path, capsys):

@@ -221,6 +221,7 @@ def estimate(
                 typer.echo(w, err=True)
         n_map = grid_rc[0] * grid_rc[1] if grid_rc else points
         csv_w = CsvFrameWriter(csv_path, n_map) if csv_path is not None else None
+        ov = None
         try:
             ov = OverlayWriter(overlay, src.fps or 30.0, src.width, src.height) if overlay is not None else None
             if out_mcap is not None:

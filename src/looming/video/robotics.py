@@ -148,9 +148,8 @@ class _RosbagsBackend:
 
 class _McapBackend:
     def __init__(self, path: Path) -> None:
-        from mcap.reader import make_reader
-
         from mcap.exceptions import McapError
+        from mcap.reader import make_reader
 
         self._fh = open(path, "rb")
         self.truncated = False
