@@ -294,7 +294,8 @@ def test_an_interrupted_run_leaves_a_readable_mcap(frames, tmp_path, capsys, mon
     monkeypatch.setattr(robotics, "decode_image", decode)
     out = tmp_path / "cut.mcap"
     code, _, err = _run([str(src), *ARGS, "--out-mcap", str(out)], capsys)
-    assert "interrupted after 6 frames" in _one_error_line(code, err) and str(out) in err
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert code == 130 and len(lines) == 1 and lines[0].startswith("interrupted after 6 frames") and str(out) in err, err
     with open(out, "rb") as fh:
         got = [json.loads(m.data)["index"] for _, c, m in make_reader(fh).iter_messages(topics=["/looming/points"])]
     assert got == [0, 1, 2, 3, 4, 5]
