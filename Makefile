@@ -32,9 +32,10 @@ demo: $(VENV)/.stamp-py
 	$(VENV)/bin/looming demo --out results
 
 # Two workers (the machine's two cores); BLAS single-threaded in each, so that the
-# workers do not fight over the cores (tiny matrices gain nothing from threads).
+# workers do not fight over the cores (tiny matrices gain nothing from threads); a test
+# file's tests on one worker, so its module fixtures (rendered scenes) are made once.
 test: $(VENV)/.stamp-py
-	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n 2 tests
+	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile tests
 
 bench: $(VENV)/.stamp-py
 	$(VENV)/bin/looming bench --out results/bench

@@ -55,10 +55,12 @@ def test_config_rejects_unknown_condition():
 
 def test_bench_command_smoke(tmp_path, capsys):
     out = tmp_path / "bench"
-    argv = ["bench", "--json", "--quiet", "--methods", "horn,paper", "--textures", "blobs", "--slants", "0", "--end-mm", "900", "--out", str(out)]
+    # the plumbing, on two conditions (the conditions' frames and truth have tests of their own)
+    argv = ["bench", "--json", "--quiet", "--methods", "horn,paper", "--textures", "blobs", "--slants", "0", "--end-mm", "900",
+            "--conditions", "standard,roll", "--out", str(out)]
     assert main(argv) == 0
     rows = json.loads(capsys.readouterr().out)["rows"]
-    assert {(r["method"], r["condition"]) for r in rows} == {(m, c) for m in ("horn", "paper") for c in b.CONDITIONS}
+    assert {(r["method"], r["condition"]) for r in rows} == {(m, c) for m in ("horn", "paper") for c in ("standard", "roll")}
     for r in rows:
         assert set(r) >= {"method", "condition", "median_rel_err", "mid_err_1e4", "valid_fraction", "ms_per_frame"}
         assert 0.0 <= r["valid_fraction"] <= 1.0

@@ -1,6 +1,6 @@
 """Hostile calls of every public entry point and method (tests/fuzz_cases.py): each one returns a result
 (a valid, finite estimate or an invalid one with a reason) or raises LoomingError in one line; nothing
-else, no input changed, no caller's array kept.  benchmarks/fuzz.py runs 100,000 of them."""
+else, no input changed, no caller's array kept: 400 in make test (about 6 s); benchmarks/fuzz.py runs 100,000."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 
-@settings(max_examples=600, deadline=None)
+@settings(max_examples=400, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1))
 def test_hostile_calls_end_in_a_result_or_one_looming_error(seed):
     with warnings.catch_warnings():

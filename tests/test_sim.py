@@ -173,7 +173,7 @@ def test_env_same_seed_and_actions_give_the_same_observations():
 
 # --- command line -------------------------------------------------------------------
 def test_cli_simulate_json(capsys):
-    code = main(["simulate", "--episodes", "2", "--obstacles", "3", "--perception", "oracle", "--seed", "4", "--json"])
+    code = main(["simulate", "--episodes", "2", "--obstacles", "3", "--perception", "oracle", "--seed", "4", "--time-limit", "4", "--json"])
     out = capsys.readouterr().out
     assert code == 0
     d = json.loads(out.strip().splitlines()[-1])

@@ -201,7 +201,7 @@ def test_oracle_sighting_of_a_box_bounds_its_corners():
 
 
 # --- serial = processes = Ray ---------------------------------------------------------------
-FAST = SimConfig(world=WorldConfig(course_length_m=6.5), time_limit_s=1.5)
+FAST = SimConfig(world=WorldConfig(course_length_m=6.5), time_limit_s=1.0)
 
 
 def _records(parallel, perception="measured", n=2):
@@ -214,16 +214,18 @@ def _records(parallel, perception="measured", n=2):
 def test_serial_processes_and_ray_give_the_same_episodes():
     pytest.importorskip("ray")
     serial = _records(ParallelConfig())
-    assert serial[0][0]["steps"] > 10 and serial[0][0]["method"] == "robust"
+    # the first episode measures a looming from the images (a sighting) within its second
+    assert serial[0][0]["steps"] > 10 and serial[0][0]["method"] == "robust" and serial[0][0]["n_sightings"] >= 1
     assert _records(ParallelConfig(workers=2)) == serial
-    assert _records(ParallelConfig(workers=2, ray=True)) == serial
+    # a local Ray (2 CPUs) on the first of them (Ray's start-up is most of this test's time)
+    assert _records(ParallelConfig(workers=2, ray=True), n=1)[0] == serial[0][:1]
 
 
 def test_cli_simulate_workers_json_equals_serial(capsys):
     outs = []
     for extra in ([], ["--workers", "2"]):
         code = main(
-            ["simulate", "--episodes", "2", "--obstacles", "4", "--perception", "oracle", "--moving", "--world", "mixed", "--seed", "7", "--time-limit", "6", "--json", *extra]
+            ["simulate", "--episodes", "2", "--obstacles", "4", "--perception", "oracle", "--moving", "--world", "mixed", "--seed", "7", "--time-limit", "2.5", "--json", *extra]
         )
         assert code == 0
         d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

@@ -45,6 +45,8 @@ def bench(
     slant_list = float_list(slants, "--slants")
     if slant_list is not None and any(not 0 <= s <= 80 for s in slant_list):
         raise LoomingError(f"--slants must lie in 0..80 degrees, got {slants}")
+    if not 16 <= real_window_px <= 1024:
+        raise LoomingError(f"--real-window-px must be 16 to 1024 pixels, got {real_window_px}")
     if end_mm is not None and not (0 < end_mm < base.start_mm):
         raise LoomingError(f"--end-mm must be between 0 and {base.start_mm:g}, got {end_mm:g}")
     cfg = b.with_overrides(

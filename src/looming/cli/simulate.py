@@ -54,6 +54,11 @@ def simulate(
         raise LoomingError(f"--plot must end in .png, .pdf or .svg, got {plot}")
     if video is not None and video.suffix.lower() != ".mp4":
         raise LoomingError(f"--video must end in .mp4, got {video}")
+    from ..core.io import writable_path
+
+    for path, what in ((plot, "top view"), (video, "video")):
+        if path is not None:
+            writable_path(path, what)  # now, not after the episodes
     lo_hi = parse_obstacles(obstacles)
     par = ParallelConfig(workers=workers, ray=ray is not None, ray_address=None if ray in (None, "local") else ray)
     if time_limit is not None and not (time_limit > 0):
