@@ -41,13 +41,15 @@ def simulate(
     from ..core.parallel import ParallelConfig
     from ..sim import PERCEPTION_MODES, PerceptionConfig, SimConfig
     from ..sim.episode import episode_record
-    from ..sim.runs import parse_obstacles, run_episodes
+    from ..sim.runs import MAX_EPISODES, parse_obstacles, run_episodes
     from ..sim.world import world_preset
 
     if perception not in PERCEPTION_MODES:
         raise LoomingError(f"--perception must be one of {', '.join(PERCEPTION_MODES)}, got {perception!r}")
-    if episodes < 1:
-        raise LoomingError(f"--episodes must be >= 1, got {episodes}")
+    if not 1 <= episodes <= MAX_EPISODES:
+        raise LoomingError(f"--episodes must be 1 to {MAX_EPISODES:,}, got {episodes}")
+    if not 0 <= seed <= 2**31 - 1 - episodes:
+        raise LoomingError(f"--seed must be 0 to {2**31 - 1 - episodes} (episode i uses seed + i), got {seed}")
     if method is not None:
         method_class(parse_method_spec(method)[0])  # names the unknown method
     if plot is not None and plot.suffix.lower() not in (".png", ".pdf", ".svg"):

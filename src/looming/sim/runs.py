@@ -13,6 +13,7 @@ from typing import Any, Callable, Iterator
 from ..core.io import ensure_dir
 from ..core.parallel import ParallelConfig, UnitEvent, run_units
 from ..core.results import LoomingError
+from ..core.validate import check_int
 from .config import PerceptionConfig, SimConfig
 from .episode import EpisodeResult, run_episode, summarize_episodes
 
@@ -85,6 +86,10 @@ def episode_units(
     ]
 
 
+#: the most episodes one call runs (a sweep of a million is a cluster's afternoon; a typo is an error)
+MAX_EPISODES = 1_000_000
+
+
 def run_episodes(
     base: SimConfig,
     episodes: int = 10,
@@ -96,6 +101,9 @@ def run_episodes(
 ) -> tuple[list[EpisodeResult], dict[str, Any]]:
     """Run seeded episodes (serially, on local processes or on Ray: ``parallel``); returns the
     results in seed order and :func:`summarize_episodes` of them (the same wherever they ran)."""
+
+    episodes = check_int("episodes", episodes, 1, MAX_EPISODES)
+    seed = check_int("seed", seed, 0, 2**31 - 1 - episodes)
 
     def progress(ev: UnitEvent) -> None:
         if on_event is not None:
