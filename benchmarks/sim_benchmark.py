@@ -120,6 +120,12 @@ def main(argv: list[str] | None = None) -> int:
     if a.speedup:
         return speedup(a)
     par = ParallelConfig(workers=a.workers, ray=a.ray is not None, ray_address=None if a.ray in (None, "local") else a.ray)
+    out = Path(a.out)
+    if out.is_dir():  # a folder: the file in it (checked now, not after an hour of episodes)
+        out = out / "sim_benchmark.json"
+    from looming.core.io import writable_path
+
+    writable_path(out, "benchmark JSON")
     if a.figures:
         from looming.sim.runs import make_figures, make_moving_figure
 
@@ -134,8 +140,6 @@ def main(argv: list[str] | None = None) -> int:
                 row = run_row(world, motion == "moving", mode, a, par)
                 rows.append(row)
                 print(json.dumps(row), flush=True)
-    out = Path(a.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(rows, indent=2))
     print(markdown(rows))
     return 0
