@@ -214,3 +214,48 @@ def describe_defect(seed: int) -> str:
 
 
 assert looming  # the package under test
+
+
+_SPEC_VALUES = ["2.5", "-1", "0", "3", "1e9", "abc", "true", "false", "nan", "inf", "", "otsu", "transitions", "fronto", "4", "0.2", "1,2"]
+
+
+def run_cheap_case(rng: np.random.Generator) -> tuple[str, str]:
+    """One hostile call of the cheap entry points: cameras, planes, and every method's options
+    (as keywords and as the command line's ``name:key=value`` spec), built but not run.
+
+    Thousands of these take a second or two, so ``make test`` can afford them beside the
+    heavier :func:`run_case` (which feeds frames)."""
+    from looming.core.methods import parse_method_spec
+    from looming.core.options import config_from_options
+    from looming.robust.config import RobustConfig
+
+    kind = ["camera", "hfov", "plane", "options", "spec"][int(rng.integers(5))]
+    try:
+        if kind == "camera":
+            Camera(_pick(rng, int(rng.integers(8, 2000))), _pick(rng, int(rng.integers(8, 2000))), _pick(rng, float(rng.uniform(1, 5000))),
+                   _pick(rng, None), _pick(rng, None))
+        elif kind == "hfov":
+            Camera.from_hfov(_pick(rng, int(rng.integers(8, 2000))), _pick(rng, 480), _pick(rng, float(rng.uniform(1, 179))))
+        elif kind == "plane":
+            plane_from_slant_tilt(_pick(rng, float(rng.uniform(1, 1e4))), _pick(rng, float(rng.uniform(0, 1.5))), _pick(rng, 0.3), _pick(rng, 0.0))
+        else:
+            method = METHODS[int(rng.integers(len(METHODS)))]
+            if kind == "options":
+                opts = _options(rng, method)
+            else:
+                key = _options(rng, method) or {"bogus": 1}
+                spec = method + "".join(f":{k}={_SPEC_VALUES[int(rng.integers(len(_SPEC_VALUES)))]}" for k in key)
+                name, opts = parse_method_spec(_pick(rng, spec, [":", "", "::", "robust:", "paper:=3", "nope:a=1", None, 5], 0.1))
+                method = name
+            if method == "robust":  # its grid costs ~8 ms to build: check the options the way its constructor does
+                config_from_options(RobustConfig, "robust", None, opts)
+            else:
+                LoomingEstimator(_camera(rng) if rng.random() < 0.1 else Camera(128, 128, 300.0), 64, method, **opts)
+        return kind, "ok"
+    except LoomingError as exc:
+        msg = str(exc)
+        return kind, ("looming_error" if msg and "\n" not in msg else "other_error")
+    except Exception:  # noqa: BLE001 - the point: anything else is a defect
+        if RAISE:
+            raise
+        return kind, "other_error"

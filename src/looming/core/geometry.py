@@ -108,8 +108,10 @@ class Camera:
         """Camera whose horizontal field of view is ``hfov_deg`` degrees."""
         width, height = check_int("camera width", width, 8, 1_000_000), check_int("camera height", height, 8, 1_000_000)
         hfov_deg = check_real("hfov_deg", hfov_deg, 0.0, 180.0, lo_open=True, hi_open=True)
-        f = (width / 2.0) / np.tan(np.radians(hfov_deg) / 2.0)
-        return Camera(width=width, height=height, focal_px=float(f))
+        t = float(np.tan(np.radians(hfov_deg) / 2.0))
+        if not t > 0.0 or not math.isfinite((width / 2.0) / t):  # a field of view so narrow the focal length overflows
+            raise LoomingError(f"hfov_deg={hfov_deg!r} is too narrow for a {width} px wide camera (its focal length is not finite)")
+        return Camera(width=width, height=height, focal_px=(width / 2.0) / t)
 
 
 def rotation_about_axis(axis: np.ndarray | tuple[float, float, float], angle_rad: float) -> np.ndarray:
