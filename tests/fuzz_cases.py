@@ -127,21 +127,28 @@ def _check_estimate(e: Any) -> str:
     return "ok"
 
 
+_GEOMETRY = ("camera", "hfov", "plane")
+
+
+def _geometry_call(kind: str, rng: np.random.Generator) -> None:
+    """One hostile call of ``Camera``, ``Camera.from_hfov`` or ``plane_from_slant_tilt``."""
+    if kind == "camera":
+        Camera(_pick(rng, int(rng.integers(8, 2000))), _pick(rng, int(rng.integers(8, 2000))), _pick(rng, float(rng.uniform(1, 5000))),
+               _pick(rng, None), _pick(rng, None))
+    elif kind == "hfov":
+        Camera.from_hfov(_pick(rng, int(rng.integers(8, 2000))), _pick(rng, 480), _pick(rng, float(rng.uniform(1, 179))))
+    else:
+        plane_from_slant_tilt(_pick(rng, float(rng.uniform(1, 1e4))), _pick(rng, float(rng.uniform(0, 1.5))), _pick(rng, 0.3), _pick(rng, 0.0))
+
+
 def run_case(rng: np.random.Generator) -> tuple[str, str]:
     """Draw one hostile call, run it, and return ``(entry point, outcome)``."""
     kind = ["camera", "plane", "estimator", "relative_scale", "hfov", "video"][int(rng.integers(6))]
     inputs: list[np.ndarray] = []
     keep: list[np.ndarray] = []
     try:
-        if kind == "camera":
-            Camera(_pick(rng, int(rng.integers(8, 2000))), _pick(rng, int(rng.integers(8, 2000))), _pick(rng, float(rng.uniform(1, 5000))),
-                   _pick(rng, None), _pick(rng, None))
-            return kind, "ok"
-        if kind == "hfov":
-            Camera.from_hfov(_pick(rng, int(rng.integers(8, 2000))), _pick(rng, 480), _pick(rng, float(rng.uniform(1, 179))))
-            return kind, "ok"
-        if kind == "plane":
-            plane_from_slant_tilt(_pick(rng, float(rng.uniform(1, 1e4))), _pick(rng, float(rng.uniform(0, 1.5))), _pick(rng, 0.3), _pick(rng, 0.0))
+        if kind in _GEOMETRY:
+            _geometry_call(kind, rng)
             return kind, "ok"
         cam = _camera(rng)
         method = _pick(rng, METHODS[int(rng.integers(len(METHODS)))], ["nope", "paper:average=2.5", "robust:history=abc", ":", "", None, 3], 0.1)
@@ -231,13 +238,8 @@ def run_cheap_case(rng: np.random.Generator) -> tuple[str, str]:
 
     kind = ["camera", "hfov", "plane", "options", "spec"][int(rng.integers(5))]
     try:
-        if kind == "camera":
-            Camera(_pick(rng, int(rng.integers(8, 2000))), _pick(rng, int(rng.integers(8, 2000))), _pick(rng, float(rng.uniform(1, 5000))),
-                   _pick(rng, None), _pick(rng, None))
-        elif kind == "hfov":
-            Camera.from_hfov(_pick(rng, int(rng.integers(8, 2000))), _pick(rng, 480), _pick(rng, float(rng.uniform(1, 179))))
-        elif kind == "plane":
-            plane_from_slant_tilt(_pick(rng, float(rng.uniform(1, 1e4))), _pick(rng, float(rng.uniform(0, 1.5))), _pick(rng, 0.3), _pick(rng, 0.0))
+        if kind in _GEOMETRY:
+            _geometry_call(kind, rng)
         else:
             method = METHODS[int(rng.integers(len(METHODS)))]
             if kind == "options":

@@ -16,7 +16,7 @@ def entry() -> None:
         code = main()
     except KeyboardInterrupt:
         signals.ignore()
-        sys.stderr.write(("terminated" if signals.received() == 15 else "interrupted") + "\n")
+        sys.stderr.write(signals.word() + "\n")
         code = signals.exit_code()
     if signals.received() is not None:
         signals.ignore()  # a later signal must not turn the exit code into a kill

@@ -12,7 +12,6 @@ share (lists, method specs, progress bars) is in :mod:`looming.cli.common`.
 from __future__ import annotations
 
 import importlib
-import signal
 import sys
 from typing import Sequence
 
@@ -87,7 +86,7 @@ def _interrupted() -> int:
     """One line and 130 (Ctrl-C) or 143 (SIGTERM); later signals ignored."""
     signals.ignore()
     if not signals.reported():
-        typer.echo("terminated" if signals.received() == signal.SIGTERM else "interrupted", err=True)
+        typer.echo(signals.word(), err=True)
     return signals.exit_code()
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import signal
 import threading
 
-__all__ = ["Terminated", "install", "reset", "received", "exit_code", "ignore", "reported"]
+__all__ = ["Terminated", "install", "reset", "received", "exit_code", "ignore", "reported", "word"]
 
 _state: dict[str, int | None] = {"signal": None, "reported": 0, "installed": 0}
 
@@ -62,6 +62,11 @@ def ignore() -> None:
 def received() -> int | None:
     """The signal that stopped the work, or None."""
     return _state["signal"]
+
+
+def word() -> str:
+    """What stopped the process, for its one line: ``"terminated"`` (SIGTERM) or ``"interrupted"``."""
+    return "terminated" if _state["signal"] == signal.SIGTERM else "interrupted"
 
 
 def exit_code(default: int = 130) -> int:

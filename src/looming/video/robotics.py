@@ -493,11 +493,12 @@ class RoboticsSource:
 
 
 def check_output_path(out: str | os.PathLike, source: str | os.PathLike) -> Path:
-    """Refuse an MCAP output that would overwrite its input (the file, or a file of the rosbag2 folder)."""
+    """Refuse an MCAP output that would overwrite its input: the file, or a file of the rosbag2 folder
+    (whether the path can be written is checked with the other outputs)."""
     o, src = Path(out).resolve(), Path(source).resolve()
     if o == src or (src.is_dir() and src in o.parents and o.suffix.lower() in ROBOTICS_SUFFIXES and o.exists()):
         raise LoomingError(f"--out-mcap {out} is the input {source}: give another path")
-    return writable_path(out, "MCAP")
+    return Path(out)
 
 
 def open_robotics(path: str | os.PathLike, topic: str | None = None, camera_info_topic: str | None = None) -> RoboticsSource:
