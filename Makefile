@@ -33,9 +33,11 @@ demo: $(VENV)/.stamp-py
 
 # Two workers (the machine's two cores); BLAS single-threaded in each, so that the
 # workers do not fight over the cores (tiny matrices gain nothing from threads); a test
-# file's tests on one worker, so its module fixtures (rendered scenes) are made once.
+# file's tests on one worker, so its module fixtures (rendered scenes) are made once; bytecode
+# written (an environment that sets PYTHONDONTWRITEBYTECODE would make every process the tests
+# start, pools, Ray workers and CLI runs, compile the package again).
 test: $(VENV)/.stamp-py
-	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile tests
+	PYTHONDONTWRITEBYTECODE= OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile tests
 
 bench: $(VENV)/.stamp-py
 	$(VENV)/bin/looming bench --out results/bench

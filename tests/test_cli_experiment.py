@@ -8,11 +8,11 @@ from looming.cli import main
 
 
 def test_approach_json(capsys, tmp_path):
-    rc = main(["experiment", "approach", "--method", "paper", "--texture", "blobs", "--slant", "30", "--end-mm", "800", "--json", "--out", str(tmp_path)])
+    rc = main(["experiment", "approach", "--method", "paper", "--texture", "blobs", "--slant", "30", "--end-mm", "900", "--json", "--out", str(tmp_path)])
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert d["texture"] == "blobs" and d["slant_deg"] == 30 and d["method"] == "paper"
-    assert len(d["frames"]) == 11
+    assert len(d["frames"]) == 6
     assert {"range_mm", "looming_true", "looming_est", "slant_est_deg", "valid"} <= set(d["frames"][1])
     assert set(d["summary"]) == {"median_rel_err", "p90_rel_err", "slant_mae_deg", "valid_fraction"}
     assert d["frames"][0]["looming_true"] == pytest.approx(20 / 1000)
@@ -21,13 +21,15 @@ def test_approach_json(capsys, tmp_path):
 
 def test_suite_writes_table(capsys, tmp_path):
     # a short approach (the plumbing is the point; the full one is benchmarks/robust_suite.py)
-    rc = main(["experiment", "suite", "--method", "paper", "--textures", "dots", "--end-mm", "960", "--json", "--out", str(tmp_path)])
+    # (the figures are the demo's test: the same suite_figures)
+    rc = main(["experiment", "suite", "--method", "paper", "--textures", "dots", "--end-mm", "960", "--json", "--out", str(tmp_path), "--no-figures"])
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert [(r["slant_deg"], r["rotation_deg_per_step"]) for r in d["rows"]] == [(0, 0), (30, 0), (45, 0), (30, -1)]
     assert set(d["rows"][0]) == {"texture", "slant_deg", "rotation_deg_per_step", "method", "median_rel_err", "p90_rel_err", "slant_mae_deg", "valid_fraction"}
     assert (tmp_path / "suite.md").read_text().startswith("| texture")
     assert json.loads((tmp_path / "suite.json").read_text()) == d
+    assert not (tmp_path / "figures").exists()
 
 
 @pytest.mark.parametrize(

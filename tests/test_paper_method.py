@@ -82,10 +82,10 @@ def test_slant_from_directional_densities_known_answer():
 def test_paper_looming_is_unbiased_over_the_approach():
     """Summed over the approach the per-step estimates telescope to -1/2 ln(gamma_end/gamma_0):
     they must recover ln(R_0/R_end) (an R^2 law) within 10%."""
-    res = run_approach(ApproachScene("blobs", slant_deg=0.0), "paper")
+    res = run_approach(ApproachScene("blobs", slant_deg=0.0, step_mm=40.0), "paper")  # 40 mm steps: the sum telescopes all the same
     est = sum(f["looming_est"] for f in res.frames if f["valid"])
     assert est == pytest.approx(math.log(1000 / 400), rel=0.10)
-    assert res.summary["valid_fraction"] == pytest.approx(30 / 31)
+    assert res.summary["valid_fraction"] == pytest.approx(15 / 16)
 
 
 def test_rotating_surface_uses_eq13_with_the_encoder_rate():

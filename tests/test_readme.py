@@ -20,19 +20,29 @@ def test_readme_has_python_examples():
     assert len(_python_blocks()) >= 2
 
 
-@pytest.mark.parametrize("i", range(len(_python_blocks())))
-def test_readme_example_runs(i, tmp_path, monkeypatch, capsys):
+@pytest.fixture(scope="module")
+def my_video(tmp_path_factory) -> Path:
+    """The video the examples read: a short rendered free camera, as an MP4 (rendered once)."""
     from looming.synthetic.render import to_uint8
+    from looming.synthetic.scenes import FreeCameraScene
+
+    path = tmp_path_factory.mktemp("readme") / "my_video.mp4"
+    scene = FreeCameraScene(texture="brick", yaw_deg=10.0, end_mm=860.0)
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), 10.0, (scene.camera.width, scene.camera.height))
+    for f in scene.frames():
+        vw.write(cv2.cvtColor(to_uint8(f.image), cv2.COLOR_GRAY2BGR))
+    vw.release()
+    return path
+
+
+@pytest.mark.parametrize("i", range(len(_python_blocks())))
+def test_readme_example_runs(i, tmp_path, monkeypatch, capsys, request):
     from looming.synthetic.scenes import FreeCameraScene
 
     code = _python_blocks()[i]
     monkeypatch.chdir(tmp_path)
-    if "my_video.mp4" in code:  # the video the example reads: a short rendered free camera, as an MP4
-        scene = FreeCameraScene(texture="brick", yaw_deg=10.0, end_mm=840.0)
-        vw = cv2.VideoWriter("my_video.mp4", cv2.VideoWriter_fourcc(*"mp4v"), 10.0, (scene.camera.width, scene.camera.height))
-        for f in scene.frames():
-            vw.write(cv2.cvtColor(to_uint8(f.image), cv2.COLOR_GRAY2BGR))
-        vw.release()
+    if "my_video.mp4" in code:
+        (tmp_path / "my_video.mp4").symlink_to(request.getfixturevalue("my_video"))
     if "camera.yaml" in code:  # the calibration the example reads: the rendered camera's, as OpenCV writes it
         fs = cv2.FileStorage("camera.yaml", cv2.FILE_STORAGE_WRITE)
         fs.write("camera_matrix", FreeCameraScene().camera.K)

@@ -154,6 +154,14 @@ def test_bad_sequence_folders_are_one_line_errors(tmp_path, capsys):
     assert len(err) == 3 and all(line.startswith("error: ") for line in err)
 
 
+def test_unknown_point_ids_are_one_line_errors(capsys):
+    src = kitti_or_skip()
+    assert main(["evaluate", str(src), "--max-frames", "3", "--points", "0,9"]) == 2
+    assert main(["evaluate", str(src), "--max-frames", "3", "--points", "zero"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "no point 9 (its points: 0, 1, 2, 3)" in err[0] and "integer ids" in err[1], err
+
+
 def test_robust_on_the_kitti_lead_car():
     """The default method, the true track of two points, 64 px window, frames 0-59: measured 12.7 %
     and 12.8 % median relative error (the issue's target, 6 %, is not met: docs/robust.md); held
@@ -169,7 +177,7 @@ def test_robust_on_the_kitti_lead_car():
 def test_evaluate_command_on_kitti_writes_table_json_and_plots(tmp_path, capsys):
     src = kitti_or_skip()
     out = tmp_path / "ev"
-    rc = main(["evaluate", str(src), "--methods", "robust,paper", "--max-frames", "6", "--mode", "both", "--json", "--out", str(out)])
+    rc = main(["evaluate", str(src), "--methods", "robust,paper", "--max-frames", "6", "--points", "0,2", "--mode", "both", "--json", "--out", str(out)])
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert {(r["method"], r["mode"]) for r in d["rows"]} == {(m, md) for m in ("robust", "paper") for md in ("given", "tracked")}
@@ -178,7 +186,8 @@ def test_evaluate_command_on_kitti_writes_table_json_and_plots(tmp_path, capsys)
     assert set(d["summary"]["robust/given"]) == {"median_rel_err", "mid_1e4", "valid_fraction", "false_alarm_rate"}
     names = sorted(p.name for p in out.iterdir())
     assert "evaluate.json" in names and "evaluate.md" in names and "summary.png" in names
-    assert sum(n.endswith("_given.png") for n in names) == 4 and sum(n.endswith("_tracked.png") for n in names) == 4
+    assert {r["point"] for r in d["rows"]} == {0, 2}
+    assert sum(n.endswith("_given.png") for n in names) == 2 and sum(n.endswith("_tracked.png") for n in names) == 2
     assert json.loads((out / "evaluate.json").read_text()) == d
 
 

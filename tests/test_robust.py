@@ -286,16 +286,13 @@ def test_options_and_config_errors():
     assert m.config.history == 2 and m.name == "robust"
 
 
-def test_cli_experiment_approach_robust(tmp_path, capsys):
-    import json
-
+def test_cli_experiment_approach_robust(capsys):
     from looming.cli import main
 
-    rc = main(["experiment", "approach", "--texture", "blobs", "--method", "robust", "--end-mm", "900", "--json", "--out", str(tmp_path)])
+    rc = main(["experiment", "approach", "--texture", "blobs", "--method", "robust", "--end-mm", "900", "--json"])  # the figures: test_cli_experiment.py
     assert rc == 0
     out = capsys.readouterr().out
     assert '"robust"' in out and "median_rel_err" in out
-    del json
 
 
 def test_core_imports_no_plotting_or_cli():

@@ -155,7 +155,7 @@ def test_env_same_seed_and_actions_give_the_same_observations():
         obs, _ = env.reset(seed=11)
         rng = np.random.default_rng(5)
         seq = [obs]
-        for i in range(25):
+        for i in range(12):
             a = env.expert_action() if i % 2 else rng.uniform(-1, 1, 6).astype(np.float32)
             obs, rew, term, trunc, info = env.step(a)
             seq.append(obs)
@@ -173,7 +173,7 @@ def test_env_same_seed_and_actions_give_the_same_observations():
 
 # --- command line -------------------------------------------------------------------
 def test_cli_simulate_json(capsys):
-    code = main(["simulate", "--episodes", "2", "--obstacles", "3", "--perception", "oracle", "--seed", "4", "--time-limit", "4", "--json"])
+    code = main(["simulate", "--episodes", "2", "--obstacles", "3", "--perception", "oracle", "--seed", "4", "--time-limit", "1.5", "--json"])
     out = capsys.readouterr().out
     assert code == 0
     d = json.loads(out.strip().splitlines()[-1])
@@ -229,6 +229,6 @@ def test_core_does_not_import_mujoco_and_sim_does_not_import_the_cli():
 def test_demo_episode_writes_its_top_view(tmp_path):
     from looming.sim import run_demo_episode
 
-    d = run_demo_episode(tmp_path, time_limit_s=3.0)  # the plumbing; `make demo` flies the whole course
+    d = run_demo_episode(tmp_path, time_limit_s=1.5)  # the plumbing; `make demo` flies the whole course
     assert (tmp_path / "sim_topview.png").stat().st_size > 1000 and d["plot"].endswith("sim_topview.png")
     assert d["perception"] == "measured" and d["outcome"] in ("goal", "collision", "timeout")

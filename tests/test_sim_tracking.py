@@ -211,21 +211,21 @@ def _records(parallel, perception="measured", n=2):
     return [episode_record(r) for r in res], summary
 
 
-def test_serial_processes_and_ray_give_the_same_episodes():
+def test_serial_and_ray_give_the_same_episodes():
     pytest.importorskip("ray")
-    serial = _records(ParallelConfig())
-    # the first episode measures a looming from the images (a sighting) within its second
-    assert serial[0][0]["steps"] > 10 and serial[0][0]["method"] == "robust" and serial[0][0]["n_sightings"] >= 1
-    assert _records(ParallelConfig(workers=2)) == serial
-    # a local Ray (2 CPUs) on the first of them (Ray's start-up is most of this test's time)
-    assert _records(ParallelConfig(workers=2, ray=True), n=1)[0] == serial[0][:1]
+    serial = _records(ParallelConfig(), perception="oracle")
+    assert all(r["steps"] > 10 for r in serial[0]) and serial[0][0]["n_sightings"] >= 1
+    # a local Ray (2 CPUs): the same episodes, the same summary (Ray's start-up, about 10
+    # CPU-seconds, is most of this test's time; serial = local processes with the images'
+    # perception is the next test's, through the CLI)
+    assert _records(ParallelConfig(workers=2, ray=True), perception="oracle") == serial
 
 
 def test_cli_simulate_workers_json_equals_serial(capsys):
     outs = []
     for extra in ([], ["--workers", "2"]):
         code = main(
-            ["simulate", "--episodes", "2", "--obstacles", "4", "--perception", "oracle", "--moving", "--world", "mixed", "--seed", "7", "--time-limit", "2.5", "--json", *extra]
+            ["simulate", "--episodes", "2", "--obstacles", "4", "--perception", "measured", "--moving", "--world", "mixed", "--seed", "7", "--time-limit", "1", "--json", *extra]
         )
         assert code == 0
         d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])

@@ -52,3 +52,12 @@ def test_brodatz_plates_load():
     for n in names:
         t = load_texture(n)
         assert min(t.size_mm) >= 400.0
+
+
+@pytest.mark.parametrize("name", ["brick", "grass", "gravel"])
+def test_photos_are_scikit_images_own_pixels(name):
+    import skimage.data
+
+    from looming.synthetic.textures import _skimage_photo
+
+    np.testing.assert_array_equal(_skimage_photo(name), getattr(skimage.data, name)())

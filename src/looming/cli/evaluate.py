@@ -23,6 +23,7 @@ def evaluate(
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
     out: Optional[Path] = typer.Option(None, "--out", help="write evaluate.json, evaluate.md and the plots (one per point, a summary) into this folder"),
     max_frames: Optional[int] = typer.Option(None, "--max-frames", help="use only the first N frames of each sequence"),
+    points: Optional[str] = typer.Option(None, "--points", help="comma-separated point ids to score (default: every point of truth.json)"),
     progress: Optional[bool] = typer.Option(None, "--progress/--no-progress", help="progress bar on stderr (default: on a terminal)"),
 ) -> None:
     """Median relative looming error, motion-in-depth error, validity and false alarms of every method on every point."""
@@ -37,7 +38,13 @@ def evaluate(
         raise LoomingError(f"--mode must be given, tracked or both, got {mode!r}")
     if max_frames is not None and max_frames < 3:
         raise LoomingError(f"--max-frames must be >= 3, got {max_frames}")
-    seqs = [load_sequence(p, max_frames) for p in sequences]  # every folder checked before any work
+    ids = None
+    if points is not None:
+        try:
+            ids = [int(v) for v in split_list(points, "--points")]
+        except ValueError:
+            raise LoomingError(f"--points takes comma-separated integer ids, got {points!r}") from None
+    seqs = [load_sequence(p, max_frames, ids) for p in sequences]  # every folder checked before any work
     if out is not None:
         writable_dir(out)  # fail now, not after the work
     total = sum(len(s.points) for s in seqs) * len(ms) * len(modes)

@@ -104,6 +104,7 @@ def suite(
     camera: str = typer.Option("sharp", "--camera", help="sharp (exact float render, the default) or paper (blur, noise, 8 bits; docs/method.md)"),
     hindsight: bool = typer.Option(False, "--hindsight", help="after each paper variant, a row with its best fixed threshold in hindsight (reads the truth: an upper bound)"),
     out: Optional[Path] = typer.Option(None, "--out", help="folder for suite.json, suite.md and figures"),
+    figures: bool = typer.Option(True, "--figures/--no-figures", help="with --out, also the figures (one per texture and case; about 0.5 s each)"),
     as_json: bool = typer.Option(False, "--json"),
 ) -> None:
     """Textures x slants {0, 30, 45} and a rotating tilted surface, one row per texture, case and method."""
@@ -126,7 +127,8 @@ def suite(
     if out is not None:
         atomic_write_json(out / "suite.json", payload)
         atomic_write_text(out / "suite.md", suite_table_markdown(rows))
-        suite_figures(results, out)
+        if figures:
+            suite_figures(results, out)
     typer.echo(json.dumps(payload, indent=2) if as_json else suite_table_markdown(rows))
 
 

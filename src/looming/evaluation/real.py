@@ -102,8 +102,12 @@ def _need(d: dict, key: str, where: Path) -> Any:
     return d[key]
 
 
-def load_sequence(path: str | Path, max_frames: int | None = None) -> RealSequence:
-    """Read a sequence folder (``frames/`` and ``truth.json``); LoomingError naming what is wrong."""
+def load_sequence(path: str | Path, max_frames: int | None = None, point_ids: Sequence[int] | None = None) -> RealSequence:
+    """Read a sequence folder (``frames/`` and ``truth.json``); LoomingError naming what is wrong.
+
+    ``max_frames`` keeps the first frames only; ``point_ids`` the points with these ids only
+    (each must be in the file).
+    """
     p = Path(path)
     tj = p / "truth.json"
     if not p.is_dir():
@@ -145,6 +149,12 @@ def load_sequence(path: str | Path, max_frames: int | None = None) -> RealSequen
         )
     if not points:
         raise LoomingError(f"{tj}: no points")
+    if point_ids is not None:
+        known = [q.id for q in points]
+        missing = [i for i in point_ids if i not in known]
+        if missing:
+            raise LoomingError(f"{tj}: no point {missing[0]} (its points: {', '.join(map(str, known))})")
+        points = [q for q in points if q.id in set(point_ids)]
     return RealSequence(name=p.name, path=p, frames=frames, t_s=t[:n], camera=cam, points=points)
 
 

@@ -165,9 +165,15 @@ def render_plane(
     else:
         # the sub-sample grid as a row and a column (broadcast: the same numbers as a meshgrid, less memory)
         X, Y = xs[None, :], ys[:, None]
-    den = G[2, 0] * X + G[2, 1] * Y + G[2, 2]
-    U = (G[0, 0] * X + G[0, 1] * Y + G[0, 2]) / den
-    V = (G[1, 0] * X + G[1, 1] * Y + G[1, 2]) / den
+    # (in place where a full-size temporary would be made: the same operations in the same order)
+    den = G[2, 0] * X + G[2, 1] * Y
+    den += G[2, 2]
+    U = G[0, 0] * X + G[0, 1] * Y
+    U += G[0, 2]
+    U /= den
+    V = G[1, 0] * X + G[1, 1] * Y
+    V += G[1, 2]
+    V /= den
     # Footprint of one sub-sample in texture pixels: sqrt of the Jacobian's area scale.
     # d(u,v)/d(x,y) for a homography: |det J| = |det G| / den^3.
     det_g = abs(np.linalg.det(G))
@@ -181,8 +187,7 @@ def render_plane(
     same_sign = bool(np.all(den_ext > 0) or np.all(den_ext < 0))
     if same_sign and np.sqrt(det_g / np.abs(den_ext).min() ** 3) / s <= 1.0:
         # the texture is magnified everywhere: level 0 alone, with weight 1 (what the blend below gives)
-        mapx = ((U + 0.5) / 1.0 - 0.5).astype(np.float32)
-        mapy = ((V + 0.5) / 1.0 - 0.5).astype(np.float32)
+        mapx, mapy = _texel_map(U, 1.0), _texel_map(V, 1.0)
         acc = cv2.remap(levels[0], mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=border)
     else:
         footprint = np.sqrt(det_g / np.abs(den) ** 3) / s
@@ -196,8 +201,7 @@ def render_plane(
             if not np.any(wk > 0):
                 continue
             scale = 2.0**k
-            mapx = ((U + 0.5) / scale - 0.5).astype(np.float32)
-            mapy = ((V + 0.5) / scale - 0.5).astype(np.float32)
+            mapx, mapy = _texel_map(U, scale), _texel_map(V, scale)
             sample = cv2.remap(levels[k], mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=border)
             acc += wk.astype(np.float32) * sample
     # Rays that do not meet the plane in front of the camera see the background.
@@ -209,6 +213,15 @@ def render_plane(
     if effects is not None:
         out = apply_effects(out, effects, rng)
     return out
+
+
+def _texel_map(U: np.ndarray, scale: float) -> np.ndarray:
+    """``((U + 0.5) / scale - 0.5)`` as float32, the coordinate on a mip level of ``scale``
+    (one temporary, not three)."""
+    t = U + 0.5
+    t /= scale
+    t -= 0.5
+    return t.astype(np.float32)
 
 
 def _all_rays_hit_plane(camera: Camera, plane: Plane, pose: CameraPose | None, xs: np.ndarray, ys: np.ndarray) -> bool:

@@ -239,12 +239,26 @@ def _read_image(path: Path) -> np.ndarray:
     return img
 
 
+def _skimage_photo(name: str) -> np.ndarray:
+    """One of the photos the scikit-image wheel carries, read from its data folder with OpenCV
+    (the same pixels as ``skimage.data.<name>()``, without importing skimage.io and SciPy: a second
+    per process)."""
+    from importlib.util import find_spec
+
+    spec = find_spec("skimage")
+    for root in (spec.submodule_search_locations or []) if spec is not None else []:
+        p = Path(root) / "data" / f"{name}.png"
+        if p.is_file():
+            return _read_image(p)
+    import skimage.data  # an installation without the files: its own fetcher
+
+    return getattr(skimage.data, name)()
+
+
 @lru_cache(maxsize=64)
 def _load_cached(name: str, mm_per_px: float | None) -> Texture:
     if name in ("brick", "grass", "gravel"):
-        import skimage.data
-
-        img = _to_unit_gray(getattr(skimage.data, name)())
+        img = _to_unit_gray(_skimage_photo(name))
         return Texture(name, img, mm_per_px or 1.0, "reflect")
     if name == "blobs":
         img, _ = make_blobs()
