@@ -42,9 +42,11 @@ test: $(VENV)/.stamp-py
 bench: $(VENV)/.stamp-py
 	$(VENV)/bin/looming bench --out results/bench
 
-# Every figure the README and docs show, and the numbers they quote (docs/figures.json); about an hour.
+# Every figure the README and docs show, and the numbers they quote (docs/figures.json), then the
+# tables between <!-- figures:NAME --> markers written from that JSON; about two hours on 2 cores.
 docs-figures: $(VENV)/.stamp-py
 	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) benchmarks/docs_figures.py
+	$(PY) benchmarks/docs_tables.py
 
 clean:
 	rm -rf $(VENV) results build src/*.egg-info

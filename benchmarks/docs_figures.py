@@ -2,7 +2,7 @@
 
 Usage::
 
-    make docs-figures                                   # everything (about an hour on 2 cores)
+    make docs-figures                                   # everything (about two hours on 2 cores), then the tables
     .venv/bin/python benchmarks/docs_figures.py --only paper,robust --sim-episodes 20
 
 Writes the PNGs into ``docs/img/`` and every quoted number into
@@ -258,22 +258,17 @@ def speed_section() -> dict:
 
 
 def sim_section(episodes: int) -> dict:
-    import dataclasses
+    """The closed-loop table of the README and docs/simulation.md (``benchmarks/sim_benchmark.py``
+    on two local processes: both worlds, static and moving, every perception mode) and its figures."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import sim_benchmark as sb
 
-    from looming.sim import PerceptionConfig, SimConfig
-    from looming.sim.runs import batch_summary, make_figures, run_episodes
-
-    make_figures(IMG, seed=2, n_obstacles=5)
-    rows = []
-    for moving in (False, True):
-        for mode in ("none", "oracle", "measured"):
-            base = SimConfig(perception=PerceptionConfig(mode=mode))
-            base = dataclasses.replace(base, world=dataclasses.replace(base.world, moving=moving))
-            t0 = time.perf_counter()
-            results, _ = run_episodes(base, episodes, 0, (3, 7))
-            rows.append({**batch_summary(results), "moving": moving, "wall_s": time.perf_counter() - t0})
-            print(json.dumps(rows[-1]), file=sys.stderr, flush=True)
-    return {"episodes_per_row": episodes, "rows": rows}
+    argv = ["--episodes", str(episodes), "--workers", "2", "--figures", str(IMG)]
+    with tempfile.TemporaryDirectory() as tmp:
+        sb.main([*argv, "--out", tmp])
+        rows = json.loads((Path(tmp) / "sim_benchmark.json").read_text())
+    return {"command": "MUJOCO_GL=egl python benchmarks/sim_benchmark.py " + " ".join(argv[:4]), "episodes_per_row": episodes,
+            "rows": rows, "table": sb.markdown(rows)}
 
 
 def real_section() -> dict:

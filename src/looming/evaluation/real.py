@@ -28,7 +28,6 @@ the share of frames with ``|L_true| < 0.01/s`` whose estimate is above 0.05/s.
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +41,7 @@ from ..core.geometry import Camera
 from ..core.methods import parse_method_spec
 from ..core.results import LoomingError, json_safe
 from ..video.estimator import VideoLoomingEstimator
+from ..video.truth import load_truth
 from .metrics import median_or_none, mid_error_1e4, relative_error
 
 __all__ = [
@@ -96,14 +96,9 @@ class RealSequence:
         return len(self.frames)
 
 
-def _need(d: dict, key: str, where: Path) -> Any:
-    if key not in d:
-        raise LoomingError(f"{where}: truth.json has no {key!r} (see the format in ../shared/data/real/README.md)")
-    return d[key]
-
-
 def load_sequence(path: str | Path, max_frames: int | None = None, point_ids: Sequence[int] | None = None) -> RealSequence:
-    """Read a sequence folder (``frames/`` and ``truth.json``); LoomingError naming what is wrong.
+    """Read a sequence folder (``frames/`` and ``truth.json``, read by :func:`looming.video.truth.load_truth`,
+    the one parser of that format); LoomingError naming what is wrong.
 
     ``max_frames`` keeps the first frames only; ``point_ids`` the points with these ids only
     (each must be in the file).
@@ -114,19 +109,18 @@ def load_sequence(path: str | Path, max_frames: int | None = None, point_ids: Se
         raise LoomingError(f"no such sequence folder: {p}")
     if not tj.is_file():
         raise LoomingError(f"{p} holds no truth.json (see the format in ../shared/data/real/README.md)")
-    try:
-        d = json.loads(tj.read_text())
-    except (OSError, ValueError) as exc:
-        raise LoomingError(f"cannot read {tj}: {exc}") from None
-    files = d.get("frame_files") or sorted(str(q.relative_to(p)) for q in (p / "frames").glob("*.png"))
-    t = np.asarray(_need(d, "timestamps_s", tj), dtype=float)
+    truth = load_truth(tj)
+    files = list(truth.frame_files) or sorted(str(q.relative_to(p)) for q in (p / "frames").glob("*.png"))
+    t = truth.timestamps_s
     n = min(len(files), len(t)) if max_frames is None else min(len(files), len(t), int(max_frames))
     if n < 3:
         raise LoomingError(f"{p}: fewer than 3 frames")
     if not np.all(np.diff(t[:n]) > 0):
         raise LoomingError(f"{tj}: timestamps_s must increase")
-    fx, fy = (float(v) for v in _need(d, "focal_px", tj))
-    cx, cy = (float(v) for v in _need(d, "principal_point_px", tj))
+    for key, v in (("focal_px", truth.focal_px), ("principal_point_px", truth.principal_point_px)):
+        if v is None:
+            raise LoomingError(f"{tj}: truth.json has no {key!r} (see the format in ../shared/data/real/README.md)")
+    (fx, fy), (cx, cy) = truth.focal_px, truth.principal_point_px
     if abs(fx / fy - 1.0) > 0.01:
         raise LoomingError(f"{tj}: focal lengths {fx:g} and {fy:g} differ by more than 1 %; non-square pixels are not supported")
     frames = []
@@ -138,13 +132,16 @@ def load_sequence(path: str | Path, max_frames: int | None = None, point_ids: Se
     h, w = frames[0].shape
     cam = Camera(int(w), int(h), 0.5 * (fx + fy), cx, cy)
     points = []
-    for q in _need(d, "points", tj):
+    for q in truth.points:
+        try:
+            pid = int(q.id)
+        except ValueError:
+            raise LoomingError(f"{tj}: point ids must be integers, got {q.id!r}") from None
         points.append(
             TruthPoint(
-                id=int(q["id"]), uv_frame0=(float(q["uv_frame0"][0]), float(q["uv_frame0"][1])),
-                uv=np.asarray(q["uv"], dtype=float)[:n], range_m=np.asarray(q["range_m"], dtype=float)[:n],
-                looming_per_s=np.asarray(q["looming_per_s"], dtype=float)[:n],
-                looming_raw_per_s=np.asarray(q.get("looming_raw_per_s", q["looming_per_s"]), dtype=float)[:n],
+                id=pid, uv_frame0=q.uv_frame0 if q.uv_frame0 is not None else (float(q.uv[0, 0]), float(q.uv[0, 1])),
+                uv=q.uv[:n], range_m=q.range_m[:n], looming_per_s=q.looming_per_s[:n],
+                looming_raw_per_s=(q.looming_raw_per_s if q.looming_raw_per_s is not None else q.looming_per_s)[:n],
             )
         )
     if not points:

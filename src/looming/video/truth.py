@@ -32,6 +32,10 @@ class TruthPoint:
     uv: np.ndarray = field(repr=False)
     range_m: np.ndarray = field(repr=False)
     looming_per_s: np.ndarray = field(repr=False)
+    #: the point's position in the first frame when the file gives it (else None)
+    uv_frame0: tuple[float, float] | None = None
+    #: the unsmoothed looming (central difference) when the file gives it (else None)
+    looming_raw_per_s: np.ndarray | None = field(default=None, repr=False)
 
 
 @dataclass(frozen=True)
@@ -46,6 +50,8 @@ class TruthSequence:
     focal_px: tuple[float, float] | None = None
     principal_point_px: tuple[float, float] | None = None
     source: str = ""
+    #: the frames' files relative to the sequence folder, when the file lists them
+    frame_files: tuple[str, ...] = ()
 
     @property
     def n_frames(self) -> int:
@@ -97,19 +103,33 @@ def load_truth(path: str | os.PathLike) -> TruthSequence:
         if not isinstance(q, dict) or "uv" not in q or "looming_per_s" not in q:
             raise LoomingError(f"truth {p.name}: point {i} needs 'uv' and 'looming_per_s' per frame")
         pid = str(q.get("id", i))
+        uv0 = q.get("uv_frame0")
+        raw = q.get("looming_raw_per_s")
         points.append(TruthPoint(
             pid, _array(q["uv"], f"truth {p.name}: point {pid} uv", n, 2),
             _array(q.get("range_m", [None] * n), f"truth {p.name}: point {pid} range_m", n),
             _array(q["looming_per_s"], f"truth {p.name}: point {pid} looming_per_s", n),
+            _pair(uv0, f"truth {p.name}: point {pid} uv_frame0") if uv0 is not None else None,
+            _array(raw, f"truth {p.name}: point {pid} looming_raw_per_s", n) if raw is not None else None,
         ))
     f = doc.get("focal_px")
     pp = doc.get("principal_point_px")
+    files = doc.get("frame_files")
     return TruthSequence(
         float(fps), ts, tuple(points), doc.get("width"), doc.get("height"),
-        (float(f[0]), float(f[1])) if isinstance(f, (list, tuple)) and len(f) == 2 else None,
-        (float(pp[0]), float(pp[1])) if isinstance(pp, (list, tuple)) and len(pp) == 2 else None,
+        _pair(f, f"truth {p.name}: focal_px") if f is not None else None,
+        _pair(pp, f"truth {p.name}: principal_point_px") if pp is not None else None,
         p.name,
+        tuple(str(x) for x in files) if isinstance(files, list) else (),
     )
+
+
+def _pair(v: object, what: str) -> tuple[float, float]:
+    try:
+        a, b = (float(x) for x in v)  # type: ignore[union-attr]
+    except (TypeError, ValueError):
+        raise LoomingError(f"{what} must be two numbers, got {v!r}") from None
+    return a, b
 
 
 def truth_looming(truth: TruthSequence, index: int, xy: tuple[float, float] | None, max_dist_px: float) -> tuple[float, str | None]:

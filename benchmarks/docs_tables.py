@@ -1,0 +1,225 @@
+"""Write the tables the README and docs quote from ``docs/figures.json`` (``benchmarks/docs_figures.py``).
+
+Usage::
+
+    .venv/bin/python benchmarks/docs_tables.py [--json docs/figures.json] [--check]
+
+Each table sits between ``<!-- figures:NAME -->`` and ``<!-- /figures:NAME -->``
+in README.md or a file under docs/; the text between the markers is replaced by
+the table made from the named section of the JSON (with the command and date
+that made it).  A table whose section is absent is left alone and said so.
+``--check`` changes nothing and exits 1 when a table would change.  The tables:
+
+``paper-fair``  the paper's method on its plates under the conditions its authors had (section paper_fair)
+``robust-suite`` the suite, both methods, every texture, and the robust method's cost (sections robust, speed)
+``bench``        every method under every rendered condition (section bench)
+``real``         ``looming evaluate`` on the KITTI lead car (section real)
+``sim``          the closed-loop table (section sim)
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Callable
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def pct(v: float | None, nd: int = 1) -> str:
+    return "none" if v is None else f"{100 * v:.{nd}f}"
+
+
+def _made(sec: dict) -> str:
+    return f"`{sec['made_by']}`, {sec['date']}, {sec['seconds'] / 60:.0f} min, load {sec['machine']['loadavg_1min']:g} at the end"
+
+
+def paper_fair_table(doc: dict) -> str | None:
+    sec = doc.get("paper_fair")
+    if not sec or "rows" not in sec:
+        return None
+    rows = sec["rows"]
+    names = {"D101": "cane (D101)", "D66": "plastic pellets (D66)", "D34": "steel net (D34, netting)", "D1": "woven wire (D1)"}
+
+    def cell(tex: str, camera: str, variant: str, key: str = "median_rel_err") -> str:
+        vals = []
+        for slant in (0.0, 30.0, 45.0):
+            rs = [r for r in rows if r["texture"] == tex and r["camera"] == camera and r["variant"] == variant
+                  and r["slant_deg"] == slant and r["rotation_deg_per_step"] == 0]
+            v = min((r[key] for r in rs if r[key] is not None), default=None)
+            vals.append("none" if v is None else f"{100 * v:.0f}")
+        return " / ".join(vals) + " %"
+
+    lines = [
+        "| plate | as printed (sharp camera, 0.15, components, per frame) | as printed, 3 points averaged | paper camera, Otsu on the first frame, transitions, 3 points | upper bound: paper camera, best fixed threshold in hindsight, transitions |",
+        "| --- | ---: | ---: | ---: | ---: |",
+    ]
+    for tex in ("D101", "D66", "D34", "D1"):
+        if not any(r["texture"] == tex for r in rows):
+            continue
+        otsu = cell(tex, "paper", "transitions, Otsu")
+        close = all(v != "none" and int(v) <= 30 for v in otsu.rstrip(" %").split(" / "))  # "close to actual": bold
+        lines.append(f"| {names[tex]} | {cell(tex, 'sharp', 'as printed')} | {cell(tex, 'sharp', 'as printed, 3-pt')} | "
+                     f"{'**' + otsu + '**' if close else otsu} | {cell(tex, 'paper', 'transitions, hindsight')} |")
+    return "\n".join(lines) + f"\n\n({_made(sec)}.)"
+
+
+def robust_suite_table(doc: dict) -> str | None:
+    sec = doc.get("robust")
+    if not sec or "rows" not in sec:
+        return None
+    rows = sec["rows"]
+    n_tex = len(sec["textures"])
+
+    def sel(method: str, rot: bool) -> list[dict]:
+        return [r for r in rows if r["method"] == method and (r["rotation_deg_per_step"] != 0) == rot]
+
+    def worst(rs: list[dict], key: str) -> tuple[float | None, str]:
+        if not rs or any(r[key] is None for r in rs):
+            return None, ""
+        r = max(rs, key=lambda r: r[key])
+        return r[key], f"{r['texture']}" + (f", slant {r['slant_deg']:g}" if r["rotation_deg_per_step"] == 0 else "")
+
+    def med(rs: list[dict]) -> float | None:
+        import statistics
+
+        vals = [r["median_rel_err"] for r in rs if r["median_rel_err"] is not None]
+        return statistics.median(vals) if vals else None
+
+    from looming.synthetic.textures import ISOTROPIC
+
+    def slant_rows(method: str, iso: bool) -> list[dict]:
+        return [r for r in sel(method, False) if r["slant_deg"] in (30.0, 45.0) and (r["texture"] in ISOTROPIC) == iso]
+
+    out = [f"| {n_tex} textures x 4 cases, 200 px window | paper | robust | target |", "| --- | ---: | ---: | ---: |"]
+    out.append(f"| median of the row medians, translation rows (slant 0/30/45) | {pct(med(sel('paper', False)))}% | {pct(med(sel('robust', False)))}% | |")
+    wp, _ = worst(sel("paper", False), "median_rel_err")
+    wr, where = worst(sel("robust", False), "median_rel_err")
+    out.append(f"| worst row median, translation rows | {pct(wp)}% | {pct(wr, 2)}% ({where}) | <= 5% |")
+    wp, _ = worst(sel("paper", True), "median_rel_err")
+    wr, where = worst(sel("robust", True), "median_rel_err")
+    out.append(f"| worst row median, rotating rows (tilted 30, 1 deg/step, encoder rate) | {pct(wp)}% | {pct(wr, 2)}% ({where}) | <= 8% |")
+    wp, _ = worst(slant_rows("paper", True), "slant_mae_deg")
+    wr, where = worst(slant_rows("robust", True), "slant_mae_deg")
+    out.append(f"| slant MAE at 30/45 deg, isotropic textures, worst row | {wp:.1f} deg | {wr:.2f} deg ({where}) | <= 3 deg |")
+    wr, where = worst(slant_rows("robust", False), "slant_mae_deg")
+    if wr is not None:
+        out.append(f"| slant MAE at 30/45 deg, the other textures, worst row | | {wr:.1f} deg ({where}) | reported |")
+    out.append(f"| `relative_scale`, magnification 1.02-2, worst | - | {pct(sec['relative_scale_worst'], 2)}% | <= 2% |")
+    r200 = doc.get("speed", {}).get("method", {}).get("200")
+    if r200:
+        out.append(f"| ms per frame at 200 px, one thread (`benchmarks/estimate_speed.py`, median of per-frame best) | | "
+                   f"{r200['median_ms']:.2f} (mean {r200['mean_ms']:.2f}) | <= 1.5 ms |")
+    targets = "; ".join(f"{t['target']}: {'met' if t['pass'] else 'NOT met'} ({t['detail']})" for t in sec["targets"])
+    return "\n".join(out) + f"\n\n({_made(sec)}. Targets: {targets}.)"
+
+
+def bench_table(doc: dict) -> str | None:
+    sec = doc.get("bench")
+    if not sec or "rows" not in sec:
+        return None
+    rows = sec["rows"]
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    conds = list(dict.fromkeys(r["condition"] for r in rows))
+    out = ["| condition | " + " | ".join(methods) + " |", "|---|" + "---:|" * len(methods)]
+
+    def fmt(v: float | None) -> str:
+        if v is None:
+            return "no estimate"
+        v = 100 * v
+        return f"{v:.2f}" if v < 1 else (f"{v:.1f}" if v < 100 else f"{v:.0f}")
+
+    labels = {
+        "standard": "standard (1000 -> 400 mm, 20 mm steps)", "large_steps": "large_steps (every 5th frame)",
+        "noise_blur": "noise_blur (8 grey levels, blur 0.5-2 px)", "roll": "roll (5 deg per frame)",
+        "dynamic_texture": "dynamic_texture (30% of discs redrawn)", "low_contrast": "low_contrast (10%)",
+        "handheld": "handheld (shake, blur, flicker, noise, JPEG)", "small_target": "small_target (a background in the window)",
+    }
+    for c in conds:
+        by = {r["method"]: r for r in rows if r["condition"] == c}
+        out.append(f"| {labels.get(c, c)} | " + " | ".join(fmt(by[m]["median_rel_err"]) if m in by else "" for m in methods) + " |")
+    ms = {m: [r["ms_per_frame"] for r in rows if r["method"] == m and r.get("ms_per_frame") is not None] for m in methods}
+    import statistics
+
+    out.append("| ms per frame (median over conditions, this run, under its load) | " + " | ".join(f"{statistics.median(v):.1f}" if v else "" for v in ms.values()) + " |")
+    return "\n".join(out) + f"\n\n(median relative looming error, %; {_made(sec)}.)"
+
+
+def real_table(doc: dict) -> str | None:
+    sec = doc.get("real")
+    if not sec or "rows" not in sec:
+        return None
+    rows, summ = sec["rows"], sec["summary"]
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    out = ["| method | true track, per point | pooled | false alarms (still frames) | tracked, pooled | tracked, false alarms |", "| --- | --- | ---: | ---: | ---: | ---: |"]
+
+    def p(v: float | None) -> str:
+        return "none" if v is None else (f"{100 * v:.1f} %" if v < 1 else f"{100 * v:.0f} %")
+
+    for m in methods:
+        given = sorted((r for r in rows if r["method"] == m and r["mode"] == "given"), key=lambda r: r["point"])
+        per = " / ".join(p(r["median_rel_err"]) for r in given)
+        g, t = summ.get(f"{m}/given", {}), summ.get(f"{m}/tracked", {})
+        out.append(f"| {m} | {per} | {p(g.get('median_rel_err'))} | {p(g.get('false_alarm_rate'))} | {p(t.get('median_rel_err'))} | {p(t.get('false_alarm_rate'))} |")
+    return "\n".join(out) + f"\n\n(`{sec['command']}`; {_made(sec)}.)"
+
+
+def sim_table(doc: dict) -> str | None:
+    sec = doc.get("sim")
+    if not sec or "table" not in sec:
+        return None
+    misses = [r for r in sec["rows"] if r.get("meets_target") is False]
+    note = "".join(
+        f"\nTarget not met: {r['world']} {'moving' if r['moving'] else 'static'} {r['mode']} {r['successes']}/{r['episodes']} "
+        f"({r['target']}; failed seeds {', '.join(str(s) for s, _ in r['failures'])}).\n"
+        for r in misses
+    )
+    return f"`{sec['command']}` (seeds 0-{sec['episodes_per_row'] - 1} in every row, 3 to 7 obstacles; `range_factor` 1.0 in every row; {_made(sec)}):\n\n{sec['table']}\n{note}"
+
+
+TABLES: dict[str, Callable[[dict], str | None]] = {
+    "paper-fair": paper_fair_table, "robust-suite": robust_suite_table, "bench": bench_table, "real": real_table, "sim": sim_table,
+}
+
+
+def apply(text: str, doc: dict, report: list[str], where: str) -> str:
+    def repl(m: re.Match) -> str:
+        name = m.group(1)
+        fn = TABLES.get(name)
+        if fn is None:
+            report.append(f"{where}: unknown table {name!r}")
+            return m.group(0)
+        table = fn(doc)
+        if table is None:
+            report.append(f"{where}: {name} left alone (its section is not in the JSON)")
+            return m.group(0)
+        return f"<!-- figures:{name} -->\n{table.strip()}\n<!-- /figures:{name} -->"
+
+    return re.sub(r"<!-- figures:([\w-]+) -->.*?<!-- /figures:\1 -->", repl, text, flags=re.S)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--json", type=Path, default=ROOT / "docs" / "figures.json")
+    ap.add_argument("--check", action="store_true", help="change nothing; exit 1 when a table would change")
+    a = ap.parse_args(argv)
+    doc = json.loads(a.json.read_text())
+    changed, report = [], []
+    for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
+        old = path.read_text()
+        new = apply(old, doc, report, path.name)
+        if new != old:
+            changed.append(path.name)
+            if not a.check:
+                path.write_text(new)
+    for line in report:
+        print(line)
+    print(("would change: " if a.check else "changed: ") + (", ".join(changed) or "nothing"))
+    return 1 if (a.check and changed) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
