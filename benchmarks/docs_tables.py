@@ -15,6 +15,7 @@ that made it).  A table whose section is absent is left alone and said so.
 ``bench``        every method under every rendered condition (section bench)
 ``real``         ``looming evaluate`` on the KITTI lead car (section real)
 ``sim``          the closed-loop table (section sim)
+``speed``        ``benchmarks/estimate_speed.py``: decoding, one point, a map, the method alone (section speed)
 """
 
 from __future__ import annotations
@@ -180,8 +181,38 @@ def sim_table(doc: dict) -> str | None:
     return f"`{sec['command']}` (seeds 0-{sec['episodes_per_row'] - 1} in every row, 3 to 7 obstacles; `range_factor` 1.0 in every row; {_made(sec)}):\n\n{sec['table']}\n{note}"
 
 
+def speed_table(doc: dict) -> str | None:
+    sec = doc.get("speed")
+    if not sec or "decode" not in sec:
+        return None
+    targets = {"1 point": 30.0, "1 + 16 points (--points 16)": 10.0}
+    out = [
+        "| run | frames/s (wall clock) | frames/s (CPU time) | ms/frame (wall) | target | robust, ms per point and frame in the pipeline | window (map window) | valid |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | --- | ---: |",
+        f"| decoding alone (the floor) | {sec['decode']['best_fps']:.1f} | {sec['decode']['cpu_fps']:.1f} | {1000 / sec['decode']['best_fps']:.1f} | | | | |",
+    ]
+    for name, r in sec.items():
+        if not (isinstance(r, dict) and name.startswith("1 ")):
+            continue
+        tgt = targets.get(name)
+        mark = "" if tgt is None else (f">= {tgt:g}: met" if r["best_fps"] >= tgt else f">= {tgt:g}: **not met**")
+        label = name.replace("(--", "(`--").replace(")", "`)") if "(--" in name else name
+        win = f"{r['window_px']}" + (f" ({r['map_window_px']})" if r.get("map_window_px") else "")
+        out.append(f"| {label} | {r['best_fps']:.1f} | {r['cpu_fps']:.1f} | {r['ms_per_frame']:.1f} | {mark} | {r['method_ms_per_point_frame']:.2f} | {win} | {100 * r['valid_fraction']:.0f}% |")
+    out += ["", "| the robust method alone (`time_method`, one thread) | median ms/frame | mean ms/frame | target |", "| --- | ---: | ---: | ---: |"]
+    for px, tgt in (("200", 0.5), ("96", 0.25)):
+        m = sec.get("method", {}).get(px)
+        if m:
+            out.append(f"| {px} px window | {m['median_ms']:.2f} | {m['mean_ms']:.2f} | <= {tgt:g}: {'met' if m['median_ms'] <= tgt else '**not met**'} |")
+    cli = sec.get("cli")
+    if cli:
+        out += ["", f"`looming estimate VIDEO --focal-px 1000` (start-up included): {cli['fps_with_startup']:.1f} frames/s, {cli['wall_s']:.1f} s for the {sec['1 point']['frames']} frames."]
+    lb, la = sec.get("load_before", [None])[0], sec.get("load_after", [None])[0]
+    return "\n".join(out) + f"\n\n({_made(sec)}; load average {lb:.1f} before the run and {la:.1f} after it.)"
+
+
 TABLES: dict[str, Callable[[dict], str | None]] = {
-    "paper-fair": paper_fair_table, "robust-suite": robust_suite_table, "bench": bench_table, "real": real_table, "sim": sim_table,
+    "paper-fair": paper_fair_table, "robust-suite": robust_suite_table, "bench": bench_table, "real": real_table, "sim": sim_table, "speed": speed_table,
 }
 
 
