@@ -13,6 +13,7 @@ that made it).  A table whose section is absent is left alone and said so.
 ``paper-fair``  the paper's method on its plates under the conditions its authors had (section paper_fair)
 ``robust-suite`` the suite, both methods, every texture, and the robust method's cost (sections robust, speed)
 ``bench``        every method under every rendered condition (section bench)
+``bench-rows``   the same run, one row per condition and method with MiD, validity and cost
 ``real``         ``looming evaluate`` on the KITTI lead car (section real)
 ``sim``          the closed-loop table (section sim)
 ``speed``        ``benchmarks/estimate_speed.py``: decoding, one point, a map, the method alone (section speed)
@@ -149,6 +150,25 @@ def bench_table(doc: dict) -> str | None:
     return "\n".join(out) + f"\n\n(median relative looming error, %; {_made(sec)}.)"
 
 
+def bench_rows_table(doc: dict) -> str | None:
+    """Every row of the bench run: errors, MiD, validity and cost (docs/benchmark.md)."""
+    sec = doc.get("bench")
+    if not sec or "rows" not in sec:
+        return None
+    out = ["| condition | method | median rel. error (%) | MiD error (x1e4) | valid (%) | ms / frame |", "| --- | --- | ---: | ---: | ---: | ---: |"]
+
+    def f(v: float | None, scale: float = 1.0) -> str:
+        if v is None:
+            return "-"
+        v = scale * v
+        return f"{v:.2f}" if v < 1 else (f"{v:.1f}" if v < 1000 else f"{v:.0f}")
+
+    for r in sec["rows"]:
+        out.append(f"| {r['condition']} | {r['method']} | {f(r['median_rel_err'], 100)} | {f(r.get('mid_err_1e4'))} | "
+                   f"{100 * (r.get('valid_fraction') or 0):.0f} | {f(r.get('ms_per_frame'))} |")
+    return "\n".join(out) + f"\n\n({_made(sec)}.)"
+
+
 def real_table(doc: dict) -> str | None:
     sec = doc.get("real")
     if not sec or "rows" not in sec:
@@ -212,7 +232,7 @@ def speed_table(doc: dict) -> str | None:
 
 
 TABLES: dict[str, Callable[[dict], str | None]] = {
-    "paper-fair": paper_fair_table, "robust-suite": robust_suite_table, "bench": bench_table, "real": real_table, "sim": sim_table, "speed": speed_table,
+    "paper-fair": paper_fair_table, "robust-suite": robust_suite_table, "bench": bench_table, "bench-rows": bench_rows_table, "real": real_table, "sim": sim_table, "speed": speed_table,
 }
 
 
