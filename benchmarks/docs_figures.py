@@ -185,25 +185,19 @@ def bench_section() -> dict:
 
 
 def video_section() -> dict:
-    from looming.evaluation.figures import plot_free_camera_series
-    from looming.evaluation.free_camera import MOTIONS, free_camera_frames, run_free_camera
-    from looming.evaluation.metrics import median_or_none
-    from looming.synthetic.scenes import FreeCameraScene
+    """The free-camera benchmark docs/video.md quotes (``benchmarks/video_free_camera.py`` with the
+    three methods and the hard sequences), its figure, and ``looming estimate`` on a rendered video."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import video_free_camera as vfc
 
-    out: dict = {"free_camera": {}}
-    cam = FreeCameraScene().camera
-    for method in ("robust", "paper"):
-        pooled: dict[str, list] = {"virtual": [], "plain": [], "centred": []}
-        track = []
-        for tex in ("blobs", "gravel", "brick"):
-            for label, kw in MOTIONS:
-                r = run_free_camera(free_camera_frames(tex, kw), free_camera_frames(tex, kw, fixate=True), cam, method)
-                for k in pooled:
-                    pooled[k] += r["errors"][k]
-                track.append(r["max_track_err_px"])
-                if method == "robust" and tex == "blobs" and label == "yaw10":
-                    plot_free_camera_series(IMG / "video_free_camera.png", r["series"], f"{method}, {tex}, free camera yawing 10 deg (point drifts {r['max_drift_px']:.0f} px)")
-        out["free_camera"][method] = {**{k: median_or_none(v) for k, v in pooled.items()}, "max_track_err_px": float(np.nanmax(track))}
+    out: dict = {}
+    argv = ["--methods", "robust,paper,paper:use_image_slant_rate=False", "--hard", "--plot", str(IMG / "video_free_camera.png")]
+    with tempfile.TemporaryDirectory() as tmp:
+        vfc.main([*argv, "--json", str(Path(tmp) / "free.json")])
+        out["free_camera_benchmark"] = json.loads((Path(tmp) / "free.json").read_text())
+    out["free_camera_command"] = "python benchmarks/video_free_camera.py " + " ".join(f'"{a}"' if "," in a else a for a in argv[:3]) + " --plot docs/img/video_free_camera.png"
+    out["free_camera"] = {m: {**d["median_rel_err"], "max_track_err_px": max(r["max_track_err_px"] for r in d["sequences"])}
+                          for m, d in out["free_camera_benchmark"]["methods"].items()}
     # looming estimate on a rendered video: the overlay's frame 24 and the plot
     with tempfile.TemporaryDirectory() as tmp:
         mp4, ov, plot, js = (Path(tmp) / n for n in ("free_camera.mp4", "overlay.mp4", "plot.png", "out.json"))

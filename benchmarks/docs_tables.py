@@ -12,10 +12,12 @@ that made it).  A table whose section is absent is left alone and said so.
 
 ``paper-fair``  the paper's method on its plates under the conditions its authors had (section paper_fair)
 ``robust-suite`` the suite, both methods, every texture, and the robust method's cost (sections robust, speed)
+``robust-rows``  the same suite per kind of row, slant errors, worst rows, targets (docs/robust.md)
 ``bench``        every method under every rendered condition (section bench)
 ``bench-rows``   the same run, one row per condition and method with MiD, validity and cost
 ``real``         ``looming evaluate`` on the KITTI lead car (section real)
 ``sim``          the closed-loop table (section sim)
+``video-free``   the free-camera benchmark pooled per method; ``video-free-rows`` per sequence (section video)
 ``speed``        ``benchmarks/estimate_speed.py``: decoding, one point, a map, the method alone (section speed)
 """
 
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import sys
 from pathlib import Path
@@ -117,6 +120,53 @@ def robust_suite_table(doc: dict) -> str | None:
                    f"{r200['median_ms']:.2f} (mean {r200['mean_ms']:.2f}) | <= 1.5 ms |")
     targets = "; ".join(f"{t['target']}: {'met' if t['pass'] else 'NOT met'} ({t['detail']})" for t in sec["targets"])
     return "\n".join(out) + f"\n\n({_made(sec)}. Targets: {targets}.)"
+
+
+def robust_rows_table(doc: dict) -> str | None:
+    """The suite per method and kind of row, the slant errors, the worst rows and the targets (docs/robust.md)."""
+    sec = doc.get("robust")
+    if not sec or "rows" not in sec:
+        return None
+    import statistics
+
+    from looming.synthetic.textures import ISOTROPIC
+
+    rows = sec["rows"]
+
+    def inf(v: float | None) -> float:
+        return math.inf if v is None else v
+
+    out = ["| method | rows | n | median of row medians | worst row median | worst row p90 | rows within 5 % |", "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
+    for m in ("paper", "robust"):
+        for kind, rot in (("translation (slant 0/30/45)", False), ("rotating (30 deg, -1 deg/step, encoder)", True)):
+            rs = [r for r in rows if r["method"] == m and (r["rotation_deg_per_step"] != 0) == rot]
+            med = [inf(r["median_rel_err"]) for r in rs]
+            p90 = [inf(r["p90_rel_err"]) for r in rs]
+            out.append(f"| {m} | {kind} | {len(rs)} | {pct(statistics.median(med))}% | {pct(max(med))}% | {pct(max(p90))}% | {sum(v <= 0.05 for v in med)}/{len(rs)} |")
+    iso = sorted({r["texture"] for r in rows} & set(ISOTROPIC))
+    n_other = len({r["texture"] for r in rows}) - len(iso)
+    out += ["", "Slant MAE in degrees, as the median over the rows / the worst row:", "",
+            f"| method | slants 30/45, isotropic ({', '.join(iso)}) | slants 30/45, the other {n_other} | rotating rows |", "| --- | ---: | ---: | ---: |"]
+
+    def mw(rs: list[dict]) -> str:
+        v = [inf(r["slant_mae_deg"]) for r in rs]
+        return f"{statistics.median(v):.1f} / {max(v):.1f}" if v else ""
+
+    for m in ("paper", "robust"):
+        tr = [r for r in rows if r["method"] == m and r["rotation_deg_per_step"] == 0 and r["slant_deg"] in (30.0, 45.0)]
+        out.append(f"| {m} | {mw([r for r in tr if r['texture'] in ISOTROPIC])} | {mw([r for r in tr if r['texture'] not in ISOTROPIC])} | "
+                   f"{mw([r for r in rows if r['method'] == m and r['rotation_deg_per_step'] != 0])} |")
+    rob = [r for r in rows if r["method"] == "robust"]
+    wt = max((r for r in rob if r["rotation_deg_per_step"] == 0), key=lambda r: inf(r["median_rel_err"]))
+    wr = max((r for r in rob if r["rotation_deg_per_step"] != 0), key=lambda r: inf(r["median_rel_err"]))
+    ws = max((r for r in rob if r["rotation_deg_per_step"] == 0 and r["slant_deg"] in (30.0, 45.0)), key=lambda r: inf(r["slant_mae_deg"]))
+    out += ["", "The worst robust rows are:",
+            f"- looming: {wt['texture']} at slant {wt['slant_deg']:g}, {pct(wt['median_rel_err'], 2)} %; {wr['texture']}, rotating, {pct(wr['median_rel_err'], 2)} %;",
+            f"- slant at 30/45: {ws['texture']} at slant {ws['slant_deg']:g}, {ws['slant_mae_deg']:.1f} deg.", "",
+            f"`relative_scale`, fronto-parallel, magnifications 1.02, 1.05, 1.1, 1.25, 1.5 and 2, both directions, all {len(sec['textures'])} textures: "
+            f"worst error {pct(sec['relative_scale_worst'], 2)} %.", "", "Targets:"]
+    out += [f"- {t['target']}: **{'met' if t['pass'] else 'not met'}** ({t['detail']});" for t in sec["targets"]]
+    return "\n".join(out) + f"\n\n({_made(sec)}.)"
 
 
 def bench_table(doc: dict) -> str | None:
@@ -231,8 +281,54 @@ def speed_table(doc: dict) -> str | None:
     return "\n".join(out) + f"\n\n({_made(sec)}; load average {lb:.1f} before the run and {la:.1f} after it.)"
 
 
+def _free(doc: dict) -> tuple[dict, dict] | None:
+    sec = doc.get("video")
+    if not sec or "free_camera_benchmark" not in sec:
+        return None
+    return sec, sec["free_camera_benchmark"]
+
+
+def video_free_table(doc: dict) -> str | None:
+    """The free-camera benchmark pooled per method (docs/video.md)."""
+    got = _free(doc)
+    if got is None:
+        return None
+    sec, bench = got
+    labels = {"robust": "`robust`", "paper": "`paper` (as printed: slant rate from the image)",
+              "paper:use_image_slant_rate=False": "`paper`, `use_image_slant_rate=False`"}
+    out = ["| method | tracked + virtual fixation | tracked, window off the axis (no virtual rotation) | perfect gimbal (point exactly centred) |",
+           "| --- | ---: | ---: | ---: |"]
+    for m, d in bench["methods"].items():
+        e = d["median_rel_err"]
+        v = f"**{pct(e['virtual'])}%**" if m == "robust" else f"{pct(e['virtual'])}%"
+        out.append(f"| {labels.get(m, m)} | {v} | {pct(e['plain'])}% | {pct(e['centred'])}% |")
+    return "\n".join(out) + f"\n\n(`{sec['free_camera_command']}`; {_made(sec)}.)"
+
+
+def video_free_rows_table(doc: dict) -> str | None:
+    """The free-camera benchmark per sequence for ``robust`` (docs/video.md)."""
+    got = _free(doc)
+    if got is None or "robust" not in got[1]["methods"]:
+        return None
+    sec, bench = got
+    motions = set(bench["motions"])
+    rows = bench["methods"]["robust"]["sequences"]
+    out = ["| texture | motion | max drift | max tracking error | virtual | plain | centred |", "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
+
+    def line(r: dict) -> str:
+        return (f"| {r['texture']} | {r['motion']} | {r['max_drift_px']:.0f} px | {r['max_track_err_px']:.2f} px | "
+                f"{pct(r['median_rel_err_virtual'])}% | {pct(r['median_rel_err_plain'])}% | {pct(r['median_rel_err_centred'])}% |")
+
+    out += [line(r) for r in rows if r["motion"] in motions]
+    hard = [r for r in rows if r["motion"] not in motions]
+    if hard:
+        out.append("| *beyond the target, not pooled:* | | | | | | |")
+        out += [line(r) for r in hard]
+    return "\n".join(out) + f"\n\n({_made(sec)}.)"
+
+
 TABLES: dict[str, Callable[[dict], str | None]] = {
-    "paper-fair": paper_fair_table, "robust-suite": robust_suite_table, "bench": bench_table, "bench-rows": bench_rows_table, "real": real_table, "sim": sim_table, "speed": speed_table,
+    "paper-fair": paper_fair_table, "robust-suite": robust_suite_table, "robust-rows": robust_rows_table, "bench": bench_table, "bench-rows": bench_rows_table, "real": real_table, "sim": sim_table, "speed": speed_table, "video-free": video_free_table, "video-free-rows": video_free_rows_table,
 }
 
 
