@@ -33,6 +33,6 @@ def test_a_marked_table_is_replaced_and_one_without_its_section_left_alone():
 def test_every_marker_in_the_readme_and_docs_names_a_known_table():
     for path in [ROOT / "README.md", *(ROOT / "docs").glob("*.md")]:
         text = path.read_text()
-        opened = re.findall(r"<!-- figures:([\w-]+) -->", text)
+        opened = re.findall(r"(?<!`)<!-- figures:([\w-]+) -->", text)  # (a marker quoted in backticks is prose)
         assert set(opened) <= set(dt.TABLES), (path.name, opened)
-        assert opened == re.findall(r"<!-- /figures:([\w-]+) -->", text), path.name
+        assert opened == re.findall(r"(?<!`)<!-- /figures:([\w-]+) -->", text), path.name
