@@ -91,8 +91,11 @@ def robust_suite_table(doc: dict) -> str | None:
     def med(rs: list[dict]) -> float | None:
         import statistics
 
-        vals = [r["median_rel_err"] for r in rs if r["median_rel_err"] is not None]
+        vals = [math.inf if r["median_rel_err"] is None else r["median_rel_err"] for r in rs]  # no estimate: infinitely off
         return statistics.median(vals) if vals else None
+
+    def deg(v: float | None, nd: int) -> str:
+        return "none" if v is None else f"{v:.{nd}f} deg"
 
     from looming.synthetic.textures import ISOTROPIC
 
@@ -109,17 +112,19 @@ def robust_suite_table(doc: dict) -> str | None:
     out.append(f"| worst row median, rotating rows (tilted 30, 1 deg/step, encoder rate) | {pct(wp)}% | {pct(wr, 2)}% ({where}) | <= 8% |")
     wp, _ = worst(slant_rows("paper", True), "slant_mae_deg")
     wr, where = worst(slant_rows("robust", True), "slant_mae_deg")
-    out.append(f"| slant MAE at 30/45 deg, isotropic textures, worst row | {wp:.1f} deg | {wr:.2f} deg ({where}) | <= 3 deg |")
+    out.append(f"| slant MAE at 30/45 deg, isotropic textures, worst row | {deg(wp, 1)} | {deg(wr, 2)} ({where}) | <= 3 deg |")
     wr, where = worst(slant_rows("robust", False), "slant_mae_deg")
-    if wr is not None:
-        out.append(f"| slant MAE at 30/45 deg, the other textures, worst row | | {wr:.1f} deg ({where}) | reported |")
+    out.append(f"| slant MAE at 30/45 deg, the other textures, worst row | | {deg(wr, 1)} ({where}) | reported |")
     out.append(f"| `relative_scale`, magnification 1.02-2, worst | - | {pct(sec['relative_scale_worst'], 2)}% | <= 2% |")
-    r200 = doc.get("speed", {}).get("method", {}).get("200")
+    speed = doc.get("speed", {})
+    r200 = speed.get("method", {}).get("200")
     if r200:
+        ok = "met" if r200["median_ms"] <= 1.5 else "**not met**"
         out.append(f"| ms per frame at 200 px, one thread (`benchmarks/estimate_speed.py`, median of per-frame best) | | "
-                   f"{r200['median_ms']:.2f} (mean {r200['mean_ms']:.2f}) | <= 1.5 ms |")
+                   f"{r200['median_ms']:.2f} (mean {r200['mean_ms']:.2f}) | <= 1.5 ms: {ok} |")
     targets = "; ".join(f"{t['target']}: {'met' if t['pass'] else 'NOT met'} ({t['detail']})" for t in sec["targets"])
-    return "\n".join(out) + f"\n\n({_made(sec)}. Targets: {targets}.)"
+    cost = f" The cost row: {_made(speed)}." if r200 else ""
+    return "\n".join(out) + f"\n\n({_made(sec)}. Targets: {targets}.{cost})"
 
 
 def robust_rows_table(doc: dict) -> str | None:
@@ -248,7 +253,9 @@ def sim_table(doc: dict) -> str | None:
         f"({r['target']}; failed seeds {', '.join(str(s) for s, _ in r['failures'])}).\n"
         for r in misses
     )
-    return f"`{sec['command']}` (seeds 0-{sec['episodes_per_row'] - 1} in every row, 3 to 7 obstacles; `range_factor` 1.0 in every row; {_made(sec)}):\n\n{sec['table']}\n{note}"
+    factors = sorted({r["range_factor"] for r in sec["rows"]})
+    rf = f"`range_factor` {factors[0]:.1f} in every row" if len(factors) == 1 else f"`range_factor` {', '.join(f'{f:g}' for f in factors)}"
+    return f"`{sec['command']}` (seeds 0-{sec['episodes_per_row'] - 1} in every row, 3 to 7 obstacles; {rf}; {_made(sec)}):\n\n{sec['table']}\n{note}"
 
 
 def speed_table(doc: dict) -> str | None:
@@ -345,7 +352,8 @@ def apply(text: str, doc: dict, report: list[str], where: str) -> str:
             return m.group(0)
         return f"<!-- figures:{name} -->\n{table.strip()}\n<!-- /figures:{name} -->"
 
-    return re.sub(r"<!-- figures:([\w-]+) -->.*?<!-- /figures:\1 -->", repl, text, flags=re.S)
+    # (a marker quoted in backticks is prose, not a marker)
+    return re.sub(r"(?<!`)<!-- figures:([\w-]+) -->.*?(?<!`)<!-- /figures:\1 -->", repl, text, flags=re.S)
 
 
 def main(argv: list[str] | None = None) -> int:

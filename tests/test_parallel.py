@@ -63,9 +63,10 @@ def test_ctrl_c_stops_the_worker_processes():
     def interrupt(ev: UnitEvent) -> None:
         raise KeyboardInterrupt
 
+    before = set(multiprocessing.active_children())  # (another test's pool, still winding down, is not this run's)
     with pytest.raises(KeyboardInterrupt):
         run_units(square, range(50), ParallelConfig(workers=2), interrupt)
-    assert multiprocessing.active_children() == []
+    assert [p for p in multiprocessing.active_children() if p not in before] == []
 
 
 def test_bad_parallel_settings_are_one_line():

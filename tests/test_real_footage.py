@@ -154,6 +154,33 @@ def test_bad_sequence_folders_are_one_line_errors(tmp_path, capsys):
     assert len(err) == 3 and all(line.startswith("error: ") for line in err)
 
 
+@pytest.mark.parametrize("patch, needle", [
+    ({"timestamps_s": 5}, "timestamps_s must be a list"),
+    ({"points": {"a": 1}}, "points must be a list"),
+    ({"focal_px": "12"}, "focal_px must be a list of two numbers"),
+    ({"focal_px": [10**400, 1]}, "focal_px must be a list of two numbers"),
+    ({"focal_px": [0, 0]}, "focal_px must be positive"),
+    ({"principal_point_px": [1.0, None]}, "principal_point_px must be a list of two numbers"),
+    ({"first_uv": None}, "no position in the first frame"),
+])
+def test_malformed_truth_files_are_one_line_errors(tmp_path, capsys, patch, needle):
+    import cv2
+
+    (tmp_path / "frames").mkdir()
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / "frames" / f"{i:03d}.png"), np.full((40, 60), 128, np.uint8))
+    doc = {"timestamps_s": [0.0, 0.1, 0.2], "focal_px": [50.0, 50.0], "principal_point_px": [30.0, 20.0],
+           "points": [{"id": 0, "uv": [[30, 20]] * 3, "range_m": [5.0, 4.9, 4.8], "looming_per_s": [0.2] * 3}]}
+    if "first_uv" in patch:
+        doc["points"][0]["uv"][0] = None
+    else:
+        doc.update(patch)
+    (tmp_path / "truth.json").write_text(json.dumps(doc))
+    assert main(["evaluate", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and needle in err[0], err
+
+
 def test_unknown_point_ids_are_one_line_errors(capsys):
     src = kitti_or_skip()
     assert main(["evaluate", str(src), "--max-frames", "3", "--points", "0,9"]) == 2

@@ -233,3 +233,5 @@ def test_cli_simulate_workers_json_equals_serial(capsys):
         d.pop("timing")
         outs.append(d)
     assert outs[0] == outs[1] and len(outs[0]["episode_results"]) == 2
+    # the images were measured: a looming from them within the episodes' second
+    assert any(e["n_sightings"] >= 1 and e["method"] == "robust" for e in outs[0]["episode_results"])

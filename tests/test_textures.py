@@ -56,8 +56,13 @@ def test_brodatz_plates_load():
 
 @pytest.mark.parametrize("name", ["brick", "grass", "gravel"])
 def test_photos_are_scikit_images_own_pixels(name):
+    from importlib.util import find_spec
+    from pathlib import Path
+
     import skimage.data
 
     from looming.synthetic.textures import _skimage_photo
 
+    # the file is there (else the fallback, skimage's own fetcher, would be compared with itself)
+    assert any((Path(r) / "data" / f"{name}.png").is_file() for r in find_spec("skimage").submodule_search_locations)
     np.testing.assert_array_equal(_skimage_photo(name), getattr(skimage.data, name)())

@@ -175,6 +175,7 @@ def _run_serial(fn: Callable[[Any], Any], units: Iterable[Any], attempts: _Attem
 
 def _run_processes(fn: Callable[[Any], Any], units: Iterable[Any], workers: int, attempts: _Attempts) -> list[Any]:
     ctx = multiprocessing.get_context("spawn")
+    before = set(multiprocessing.active_children())  # on Ctrl-C every child started since is stopped
     feed = _Feed(units)
     results: dict[int, Any] = {}
     pending: dict[Future, tuple[int, Any]] = {}
@@ -212,14 +213,17 @@ def _run_processes(fn: Callable[[Any], Any], units: Iterable[Any], workers: int,
                 ex.shutdown(wait=False, cancel_futures=True)
                 ex = make()
     except BaseException:
-        _terminate(ex)
+        _terminate(ex, before)
         raise
     ex.shutdown(wait=True)
     return [results[i] for i in range(len(results))]
 
 
-def _terminate(ex: ProcessPoolExecutor) -> None:
-    procs = list(getattr(ex, "_processes", {}).values())
+def _terminate(ex: ProcessPoolExecutor, before: "set[Any] | frozenset[Any]" = frozenset()) -> None:
+    """Stop the pool's processes, and any other child started since ``before`` (a pool may have
+    replaced a worker): SIGTERM, then SIGKILL for one still alive after 5 s."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    procs += [p for p in multiprocessing.active_children() if p not in before and p not in procs]
     for p in procs:
         try:
             p.terminate()
@@ -229,6 +233,13 @@ def _terminate(ex: ProcessPoolExecutor) -> None:
     deadline = time.monotonic() + 5.0
     for p in procs:
         p.join(max(0.0, deadline - time.monotonic()))
+    for p in procs:  # one that did not stop on SIGTERM in time (a loaded machine): SIGKILL
+        if p.is_alive():
+            try:
+                p.kill()
+            except Exception:  # pragma: no cover - gone meanwhile
+                pass
+            p.join(2.0)
 
 
 def _load_ray() -> Any:

@@ -121,6 +121,8 @@ def load_sequence(path: str | Path, max_frames: int | None = None, point_ids: Se
         if v is None:
             raise LoomingError(f"{tj}: truth.json has no {key!r} (see the format in ../shared/data/real/README.md)")
     (fx, fy), (cx, cy) = truth.focal_px, truth.principal_point_px
+    if not (fx > 0 and fy > 0):
+        raise LoomingError(f"{tj}: focal_px must be positive, got {fx:g}, {fy:g}")
     if abs(fx / fy - 1.0) > 0.01:
         raise LoomingError(f"{tj}: focal lengths {fx:g} and {fy:g} differ by more than 1 %; non-square pixels are not supported")
     frames = []
@@ -137,9 +139,12 @@ def load_sequence(path: str | Path, max_frames: int | None = None, point_ids: Se
             pid = int(q.id)
         except ValueError:
             raise LoomingError(f"{tj}: point ids must be integers, got {q.id!r}") from None
+        uv0 = q.uv_frame0 if q.uv_frame0 is not None else (float(q.uv[0, 0]), float(q.uv[0, 1]))
+        if not all(math.isfinite(v) for v in uv0):
+            raise LoomingError(f"{tj}: point {pid} has no position in the first frame (uv_frame0, or uv of frame 0)")
         points.append(
             TruthPoint(
-                id=pid, uv_frame0=q.uv_frame0 if q.uv_frame0 is not None else (float(q.uv[0, 0]), float(q.uv[0, 1])),
+                id=pid, uv_frame0=uv0,
                 uv=q.uv[:n], range_m=q.range_m[:n], looming_per_s=q.looming_per_s[:n],
                 looming_raw_per_s=(q.looming_raw_per_s if q.looming_raw_per_s is not None else q.looming_per_s)[:n],
             )

@@ -93,6 +93,9 @@ def load_truth(path: str | os.PathLike) -> TruthSequence:
         raise LoomingError(f"cannot read truth {p}: {exc}") from None
     if not isinstance(doc, dict) or "timestamps_s" not in doc or "points" not in doc:
         raise LoomingError(f"truth {p} must hold 'timestamps_s' and 'points' (the format of ../shared/data/real/README.md)")
+    for key in ("timestamps_s", "points"):
+        if not isinstance(doc[key], list):
+            raise LoomingError(f"truth {p.name}: {key} must be a list, got {type(doc[key]).__name__}")
     ts = _array(doc["timestamps_s"], f"truth {p.name}: timestamps_s", len(doc["timestamps_s"]))
     n = ts.size
     fps = doc.get("fps")
@@ -125,10 +128,15 @@ def load_truth(path: str | os.PathLike) -> TruthSequence:
 
 
 def _pair(v: object, what: str) -> tuple[float, float]:
+    """Two finite numbers from a JSON list of two; LoomingError otherwise."""
     try:
-        a, b = (float(x) for x in v)  # type: ignore[union-attr]
-    except (TypeError, ValueError):
-        raise LoomingError(f"{what} must be two numbers, got {v!r}") from None
+        if not isinstance(v, (list, tuple)) or len(v) != 2:
+            raise ValueError
+        a, b = float(v[0]), float(v[1])
+    except (TypeError, ValueError, OverflowError):
+        raise LoomingError(f"{what} must be a list of two numbers, got {v!r}") from None
+    if not (math.isfinite(a) and math.isfinite(b)):
+        raise LoomingError(f"{what} must be finite, got {v!r}")
     return a, b
 
 
