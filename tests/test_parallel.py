@@ -4,6 +4,7 @@ unit is reported and run once more; a second failure is one LoomingError; Ctrl-C
 from __future__ import annotations
 
 import multiprocessing
+import time
 from pathlib import Path
 
 import pytest
@@ -66,7 +67,12 @@ def test_ctrl_c_stops_the_worker_processes():
     before = set(multiprocessing.active_children())  # (another test's pool, still winding down, is not this run's)
     with pytest.raises(KeyboardInterrupt):
         run_units(square, range(50), ParallelConfig(workers=2), interrupt)
-    assert [p for p in multiprocessing.active_children() if p not in before] == []
+    # every worker this run started is gone within a few seconds (on a loaded machine a
+    # terminated child can take a moment to be reaped)
+    deadline = time.monotonic() + 10.0
+    while (left := [p for p in multiprocessing.active_children() if p not in before]) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert left == []
 
 
 def test_bad_parallel_settings_are_one_line():
