@@ -72,32 +72,44 @@ def paper_fair_table(doc: dict) -> str | None:
     return "\n".join(lines) + f"\n\n({_made(sec)}.)"
 
 
+def _inf(v: float | None) -> float:
+    """A suite figure for ranking: a row with no estimate is infinitely off."""
+    return math.inf if v is None else v
+
+
+def _suite_rows(rows: list[dict], method: str, rotating: bool) -> list[dict]:
+    return [r for r in rows if r["method"] == method and (r["rotation_deg_per_step"] != 0) == rotating]
+
+
+def _worst_row(rs: list[dict], key: str) -> dict | None:
+    return max(rs, key=lambda r: _inf(r[key])) if rs else None
+
+
 def robust_suite_table(doc: dict) -> str | None:
     sec = doc.get("robust")
     if not sec or "rows" not in sec:
         return None
+    import statistics
+
+    from looming.synthetic.textures import ISOTROPIC
+
     rows = sec["rows"]
     n_tex = len(sec["textures"])
 
     def sel(method: str, rot: bool) -> list[dict]:
-        return [r for r in rows if r["method"] == method and (r["rotation_deg_per_step"] != 0) == rot]
+        return _suite_rows(rows, method, rot)
 
     def worst(rs: list[dict], key: str) -> tuple[float | None, str]:
-        if not rs or any(r[key] is None for r in rs):
+        r = _worst_row(rs, key)
+        if r is None:
             return None, ""
-        r = max(rs, key=lambda r: r[key])
         return r[key], f"{r['texture']}" + (f", slant {r['slant_deg']:g}" if r["rotation_deg_per_step"] == 0 else "")
 
     def med(rs: list[dict]) -> float | None:
-        import statistics
-
-        vals = [math.inf if r["median_rel_err"] is None else r["median_rel_err"] for r in rs]  # no estimate: infinitely off
-        return statistics.median(vals) if vals else None
+        return statistics.median([_inf(r["median_rel_err"]) for r in rs]) if rs else None
 
     def deg(v: float | None, nd: int) -> str:
         return "none" if v is None else f"{v:.{nd}f} deg"
-
-    from looming.synthetic.textures import ISOTROPIC
 
     def slant_rows(method: str, iso: bool) -> list[dict]:
         return [r for r in sel(method, False) if r["slant_deg"] in (30.0, 45.0) and (r["texture"] in ISOTROPIC) == iso]
@@ -137,14 +149,12 @@ def robust_rows_table(doc: dict) -> str | None:
     from looming.synthetic.textures import ISOTROPIC
 
     rows = sec["rows"]
-
-    def inf(v: float | None) -> float:
-        return math.inf if v is None else v
+    inf = _inf
 
     out = ["| method | rows | n | median of row medians | worst row median | worst row p90 | rows within 5 % |", "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
     for m in ("paper", "robust"):
         for kind, rot in (("translation (slant 0/30/45)", False), ("rotating (30 deg, -1 deg/step, encoder)", True)):
-            rs = [r for r in rows if r["method"] == m and (r["rotation_deg_per_step"] != 0) == rot]
+            rs = _suite_rows(rows, m, rot)
             med = [inf(r["median_rel_err"]) for r in rs]
             p90 = [inf(r["p90_rel_err"]) for r in rs]
             out.append(f"| {m} | {kind} | {len(rs)} | {pct(statistics.median(med))}% | {pct(max(med))}% | {pct(max(p90))}% | {sum(v <= 0.05 for v in med)}/{len(rs)} |")
@@ -161,10 +171,9 @@ def robust_rows_table(doc: dict) -> str | None:
         tr = [r for r in rows if r["method"] == m and r["rotation_deg_per_step"] == 0 and r["slant_deg"] in (30.0, 45.0)]
         out.append(f"| {m} | {mw([r for r in tr if r['texture'] in ISOTROPIC])} | {mw([r for r in tr if r['texture'] not in ISOTROPIC])} | "
                    f"{mw([r for r in rows if r['method'] == m and r['rotation_deg_per_step'] != 0])} |")
-    rob = [r for r in rows if r["method"] == "robust"]
-    wt = max((r for r in rob if r["rotation_deg_per_step"] == 0), key=lambda r: inf(r["median_rel_err"]))
-    wr = max((r for r in rob if r["rotation_deg_per_step"] != 0), key=lambda r: inf(r["median_rel_err"]))
-    ws = max((r for r in rob if r["rotation_deg_per_step"] == 0 and r["slant_deg"] in (30.0, 45.0)), key=lambda r: inf(r["slant_mae_deg"]))
+    wt = _worst_row(_suite_rows(rows, "robust", False), "median_rel_err")
+    wr = _worst_row(_suite_rows(rows, "robust", True), "median_rel_err")
+    ws = _worst_row([r for r in _suite_rows(rows, "robust", False) if r["slant_deg"] in (30.0, 45.0)], "slant_mae_deg")
     out += ["", "The worst robust rows are:",
             f"- looming: {wt['texture']} at slant {wt['slant_deg']:g}, {pct(wt['median_rel_err'], 2)} %; {wr['texture']}, rotating, {pct(wr['median_rel_err'], 2)} %;",
             f"- slant at 30/45: {ws['texture']} at slant {ws['slant_deg']:g}, {ws['slant_mae_deg']:.1f} deg.", "",

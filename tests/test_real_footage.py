@@ -157,10 +157,10 @@ def test_bad_sequence_folders_are_one_line_errors(tmp_path, capsys):
 @pytest.mark.parametrize("patch, needle", [
     ({"timestamps_s": 5}, "timestamps_s must be a list"),
     ({"points": {"a": 1}}, "points must be a list"),
-    ({"focal_px": "12"}, "focal_px must be a list of two numbers"),
-    ({"focal_px": [10**400, 1]}, "focal_px must be a list of two numbers"),
+    ({"focal_px": "12"}, "focal_px must be a pair (x, y) of numbers"),
+    ({"focal_px": [10**400, 1]}, "focal_px[0] must be finite"),
     ({"focal_px": [0, 0]}, "focal_px must be positive"),
-    ({"principal_point_px": [1.0, None]}, "principal_point_px must be a list of two numbers"),
+    ({"principal_point_px": [1.0, None]}, "principal_point_px[1] must be a number"),
     ({"first_uv": None}, "no position in the first frame"),
 ])
 def test_malformed_truth_files_are_one_line_errors(tmp_path, capsys, patch, needle):

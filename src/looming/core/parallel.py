@@ -220,28 +220,26 @@ def _run_processes(fn: Callable[[Any], Any], units: Iterable[Any], workers: int,
 
 
 def _terminate(ex: ProcessPoolExecutor, before: "set[Any] | frozenset[Any]" = frozenset()) -> None:
-    """Stop the pool's processes, and any other child started since ``before``: the pool is shut
-    down first (no worker is started after), then SIGTERM, then SIGKILL for one still alive after
-    5 s; twice, for a child that was still starting the first time."""
+    """Stop the pool's processes and any other child started since ``before``: the pool is shut
+    down first (no worker is started after), then SIGTERM, then SIGKILL for one still alive after 5 s."""
     procs = list((getattr(ex, "_processes", None) or {}).values())
     ex.shutdown(wait=False, cancel_futures=True)
-    for _ in range(2):
-        procs += [p for p in multiprocessing.active_children() if p not in before and p not in procs]
-        for p in procs:
+    procs += [p for p in multiprocessing.active_children() if p not in before and p not in procs]
+    for p in procs:
+        try:
+            p.terminate()
+        except Exception:  # pragma: no cover - already gone
+            pass
+    deadline = time.monotonic() + 5.0
+    for p in procs:
+        p.join(max(0.0, deadline - time.monotonic()))
+    for p in procs:  # one that did not stop on SIGTERM in time (a loaded machine): SIGKILL
+        if p.is_alive():
             try:
-                p.terminate()
-            except Exception:  # pragma: no cover - already gone
+                p.kill()
+            except Exception:  # pragma: no cover - gone meanwhile
                 pass
-        deadline = time.monotonic() + 5.0
-        for p in procs:
-            p.join(max(0.0, deadline - time.monotonic()))
-        for p in procs:  # one that did not stop on SIGTERM in time (a loaded machine): SIGKILL
-            if p.is_alive():
-                try:
-                    p.kill()
-                except Exception:  # pragma: no cover - gone meanwhile
-                    pass
-                p.join(2.0)
+            p.join(2.0)
 
 
 def _load_ray() -> Any:

@@ -44,7 +44,10 @@ def check_real(
     """``value`` as a finite ``float`` within ``[lo, hi]`` (ends open when asked)."""
     if not _is_real(value):
         raise LoomingError(f"{name} must be a number, got {value!r}")
-    v = float(value)
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond any float
+        v = math.inf
     if not math.isfinite(v):
         raise LoomingError(f"{name} must be finite, got {value!r}")
     if lo is not None and (v < lo or (lo_open and v == lo)):

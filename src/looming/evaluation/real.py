@@ -156,7 +156,7 @@ def load_sequence(path: str | Path, max_frames: int | None = None, point_ids: Se
         missing = [i for i in point_ids if i not in known]
         if missing:
             raise LoomingError(f"{tj}: no point {missing[0]} (its points: {', '.join(map(str, known))})")
-        points = [q for q in points if q.id in set(point_ids)]
+        points = [q for q in points if q.id in point_ids]
     return RealSequence(name=p.name, path=p, frames=frames, t_s=t[:n], camera=cam, points=points)
 
 

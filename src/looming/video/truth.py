@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.results import LoomingError
+from ..core.validate import check_xy
 
 __all__ = ["TruthPoint", "TruthSequence", "load_truth", "truth_looming", "compare_with_truth"]
 
@@ -112,7 +113,7 @@ def load_truth(path: str | os.PathLike) -> TruthSequence:
             pid, _array(q["uv"], f"truth {p.name}: point {pid} uv", n, 2),
             _array(q.get("range_m", [None] * n), f"truth {p.name}: point {pid} range_m", n),
             _array(q["looming_per_s"], f"truth {p.name}: point {pid} looming_per_s", n),
-            _pair(uv0, f"truth {p.name}: point {pid} uv_frame0") if uv0 is not None else None,
+            check_xy(f"truth {p.name}: point {pid} uv_frame0", uv0) if uv0 is not None else None,
             _array(raw, f"truth {p.name}: point {pid} looming_raw_per_s", n) if raw is not None else None,
         ))
     f = doc.get("focal_px")
@@ -120,24 +121,11 @@ def load_truth(path: str | os.PathLike) -> TruthSequence:
     files = doc.get("frame_files")
     return TruthSequence(
         float(fps), ts, tuple(points), doc.get("width"), doc.get("height"),
-        _pair(f, f"truth {p.name}: focal_px") if f is not None else None,
-        _pair(pp, f"truth {p.name}: principal_point_px") if pp is not None else None,
+        check_xy(f"truth {p.name}: focal_px", f) if f is not None else None,
+        check_xy(f"truth {p.name}: principal_point_px", pp) if pp is not None else None,
         p.name,
         tuple(str(x) for x in files) if isinstance(files, list) else (),
     )
-
-
-def _pair(v: object, what: str) -> tuple[float, float]:
-    """Two finite numbers from a JSON list of two; LoomingError otherwise."""
-    try:
-        if not isinstance(v, (list, tuple)) or len(v) != 2:
-            raise ValueError
-        a, b = float(v[0]), float(v[1])
-    except (TypeError, ValueError, OverflowError):
-        raise LoomingError(f"{what} must be a list of two numbers, got {v!r}") from None
-    if not (math.isfinite(a) and math.isfinite(b)):
-        raise LoomingError(f"{what} must be finite, got {v!r}")
-    return a, b
 
 
 def truth_looming(truth: TruthSequence, index: int, xy: tuple[float, float] | None, max_dist_px: float) -> tuple[float, str | None]:
