@@ -31,13 +31,14 @@ venv deps: $(VENV)/.stamp-py
 demo: $(VENV)/.stamp-py
 	$(VENV)/bin/looming demo --out results
 
-# Two workers (the machine's two cores); BLAS single-threaded in each, so that the
-# workers do not fight over the cores (tiny matrices gain nothing from threads); a test
+# Two workers (the machine's two cores); BLAS, OpenCV and Mesa's software renderer
+# (llvmpipe, MuJoCo's images) single-threaded in each, so that the workers do not fight
+# over the cores (their threads cost 15-20 CPU-seconds of the suite's ~150 here); a test
 # file's tests on one worker, so its module fixtures (rendered scenes) are made once; bytecode
 # written (an environment that sets PYTHONDONTWRITEBYTECODE would make every process the tests
 # start, pools, Ray workers and CLI runs, compile the package again).
 test: $(VENV)/.stamp-py
-	PYTHONDONTWRITEBYTECODE= OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile tests
+	PYTHONDONTWRITEBYTECODE= OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 OPENCV_FOR_THREADS_NUM=1 LP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile tests
 
 bench: $(VENV)/.stamp-py
 	$(VENV)/bin/looming bench --out results/bench

@@ -108,6 +108,34 @@ def test_roi_and_effects():
         render_plane(cam, tex, plane, supersample=0)
 
 
+@pytest.mark.parametrize("s", [2, 3, 4, 5, 7, 8])
+def test_block_mean_is_numpys_mean_to_the_bit(s):
+    """The renderer's pixel means (strided float32 sums in NumPy's order) equal NumPy's mean exactly."""
+    from looming.synthetic.render import _block_mean
+
+    rng = np.random.default_rng(s)
+    for h, w in ((1, 1), (1, 2), (3, 1), (7, 300), (40, 41)):
+        acc = (rng.random((h * s, w * s)) * rng.choice([1e-3, 1.0, 1e3], size=(h * s, w * s))).astype(np.float32)
+        assert np.array_equal(_block_mean(acc, h, s, w), acc.reshape(h, s, w, s).mean(axis=(1, 3)))
+
+
+@pytest.mark.parametrize("distortion", [None, (-0.2, 0.05, 0.001, -0.001)])
+def test_bands_of_rows_give_the_whole_rectangles_numbers(monkeypatch, distortion):
+    """Rendered in bands of rows (texture magnified near, minified far, in one frame) or in one piece:
+    the same numbers, to the bit."""
+    import looming.synthetic.render as render
+
+    cam = Camera(160, 120, 400.0)
+    tex = load_texture("blobs")
+    plane = plane_from_slant_tilt(250.0, np.radians(72.0), np.radians(80.0))  # rows of mip levels 0, and 0 and 1
+    kw = dict(roi=(5, 3, 150, 117), distortion=distortion, effects=CameraEffects(blur_sigma_px=0.8, noise_sigma=0.01), rng=4)
+    monkeypatch.setattr(render, "_BAND_SUBSAMPLES", 1)  # one row per band
+    banded = render_plane(cam, tex, plane, **kw)
+    monkeypatch.setattr(render, "_BAND_SUBSAMPLES", 1 << 40)  # one band
+    whole = render_plane(cam, tex, plane, **kw)
+    assert np.array_equal(banded, whole) and np.ptp(whole) > 0.2
+
+
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 

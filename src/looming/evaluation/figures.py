@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Sequence
 import numpy as np
 
 from ..core.io import atomic_path
+from ..video.plots import plain_log_labels
 from .approach import ApproachResult
 from .reports import format_percent
 
@@ -107,6 +108,8 @@ def plot_density(result: ApproachResult, path: str | Path, title: str | None = N
         ax.set_ylabel(f"{ylab}\n({result.method})", fontsize=8)
     else:
         ax.set_ylabel(f"density ({result.method})")
+    plain_log_labels(ax.xaxis)
+    plain_log_labels(ax.yaxis)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return _save(fig, path)
@@ -121,8 +124,6 @@ def plot_bench(rows: Sequence["BenchRow"], path: str | os.PathLike[str]) -> Path
     colours = {m: plt.get_cmap("tab10")(i % 10) for i, m in enumerate(methods)}
     ncol = min(3, len(conds))
     nrow = int(math.ceil(len(conds) / ncol))
-    from matplotlib.ticker import NullFormatter
-
     fig, axes = plt.subplots(nrow, ncol, figsize=(4.2 * ncol, 3.4 * nrow), squeeze=False, sharex=True)
     for ax, cond in zip(axes.flat, conds):
         none_valid = []
@@ -139,7 +140,8 @@ def plot_bench(rows: Sequence["BenchRow"], path: str | os.PathLike[str]) -> Path
             ax.text(0.02, 0.02, "no valid estimate: " + ", ".join(none_valid), transform=ax.transAxes, fontsize=7, va="bottom")
         ax.set_xscale("log")
         ax.set_yscale("log")
-        ax.xaxis.set_minor_formatter(NullFormatter())
+        plain_log_labels(ax.xaxis, minor=False)
+        plain_log_labels(ax.yaxis, minor=False)
         ax.tick_params(labelbottom=True)
         ax.set_title(cond)
         ax.set_xlabel("ms per frame (200 x 200 window)")

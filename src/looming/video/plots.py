@@ -20,7 +20,7 @@ from ..core.io import writable_path
 from ..core.results import LoomingError
 from .records import warning_events
 
-__all__ = ["write_plot", "series_with_gaps", "ttc_axis_limits"]
+__all__ = ["write_plot", "series_with_gaps", "ttc_axis_limits", "plain_log_labels"]
 
 
 def series_with_gaps(records: list[dict[str, Any]], key: str = "looming_per_s", point_id: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -39,6 +39,16 @@ def series_with_gaps(records: list[dict[str, Any]], key: str = "looming_per_s", 
         t.append(r["t_s"])
         v.append(math.nan if val is None else float(val))
     return np.array(t, dtype=float), np.array(v, dtype=float)
+
+
+def plain_log_labels(axis: Any, minor: bool = True) -> None:
+    """Label a log axis with plain numbers (``2``, ``10``, ``1000``, ``0.5``) rather than ``2 x 10^0``:
+    easier to read at these scales, and no mathtext to lay out (most of a small figure's drawing time).
+    ``minor``: the 2 and 5 of each decade labelled too (for an axis spanning about a decade)."""
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if f"{v:g}"[0] in "25" else "") if minor else NullFormatter())
 
 
 def ttc_axis_limits(ttc: np.ndarray, floor: float = 1e-2) -> tuple[float, float] | None:
@@ -77,7 +87,6 @@ def write_plot(
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import matplotlib.ticker
 
     per, unit = ("1/s", "s") if time_unit == "s" else ("1/frame", "frames")
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 5.6), sharex=True)
@@ -125,9 +134,7 @@ def write_plot(
     marks = [e["ttc_s"] for e in evs if e["ttc_s"] is not None] + ([warn_ttc_s] if warn_ttc_s is not None else [])
     lim = ttc_axis_limits(np.concatenate([ttc, np.array(marks, dtype=float)]) if marks else ttc)
     a2.set_yscale("log")
-    plain = matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}")  # 2, 5, 10 rather than 2x10^0
-    a2.yaxis.set_major_formatter(plain)
-    a2.yaxis.set_minor_formatter(matplotlib.ticker.FuncFormatter(lambda v, _: f"{v:g}" if f"{v:g}"[0] in "25" else ""))
+    plain_log_labels(a2.yaxis)
     if lim is not None:
         a2.set_ylim(*lim)
     if warn_ttc_s is not None:
