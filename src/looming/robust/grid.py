@@ -85,16 +85,18 @@ def _grid(
         if near.size == 0:
             continue
         wp = max(dphi, cell_w / math.exp(ui))
-        for j, pj in enumerate(phi):
-            dp = np.abs((pc[near] - pj + np.pi / 2) % np.pi - np.pi / 2)
-            tp = 1.0 - dp / wp
-            ok = tp > 0
-            w = tu[near][ok] * tp[ok]
-            if w.size == 0:
-                continue
-            rows.append(np.full(w.size, j * u.size + i))
-            cols.append(sel[near][ok])
-            vals.append(w / w.sum())
+        # every orientation's triangle at once (the same numbers as one at a time)
+        tp_all = 1.0 - np.abs((pc[near][None, :] - phi[:, None] + np.pi / 2) % np.pi - np.pi / 2) / wp
+        ok = tp_all > 0
+        counts = ok.sum(axis=1)
+        if not counts.any():
+            continue
+        w = (tu[near][None, :] * tp_all)[ok]  # each orientation's weights, one after the other
+        used = counts > 0
+        sums = np.add.reduceat(w, (np.cumsum(counts) - counts)[used])  # each orientation's sum
+        rows.append(np.repeat(np.flatnonzero(used) * u.size + i, counts[used]))
+        cols.append(np.broadcast_to(sel[near], ok.shape)[ok])
+        vals.append(w / np.repeat(sums, counts[used]))
     pool_half = sparse.csr_matrix(
         (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n_orient * u.size, dft * (dft // 2))
     )
