@@ -289,7 +289,7 @@ def test_options_and_config_errors():
 def test_cli_experiment_approach_robust(capsys):
     from looming.cli import main
 
-    rc = main(["experiment", "approach", "--texture", "blobs", "--method", "robust", "--end-mm", "900", "--json"])  # the figures: test_cli_experiment.py
+    rc = main(["experiment", "approach", "--texture", "blobs", "--method", "robust", "--end-mm", "900", "--no-figures", "--json"])  # the figures: test_cli_experiment.py
     assert rc == 0
     out = capsys.readouterr().out
     assert '"robust"' in out and "median_rel_err" in out

@@ -30,6 +30,7 @@ def approach(
     slant_rate: str = typer.Option("external", "--slant-rate", help="external (encoder, the paper's protocol) or image"),
     camera: str = typer.Option("sharp", "--camera", help="sharp (exact float render, the default) or paper (blur, noise, 8 bits; docs/method.md)"),
     out: Path = typer.Option(Path("results/approach"), "--out", help="folder for the figures"),
+    figures: bool = typer.Option(True, "--figures/--no-figures", help="write the two figures into --out (looming and density against range)"),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
 ) -> None:
     """Render an approach, run the estimator causally, compare with ground truth, plot figs. 7-14."""
@@ -46,12 +47,14 @@ def approach(
     )
     from ..core.io import writable_dir
 
-    writable_dir(out)  # every argument checked: now the folder, before any work
+    if figures:
+        writable_dir(out)  # every argument checked: now the folder, before any work
     rendered = scene.rendered()
     results = [run_approach(rendered, m, slant_rate=slant_rate) for m in methods]  # type: ignore[arg-type]
     tag = f"{results[0].texture}_slant{slant:g}" + (f"_rot{rotation_deg_per_step:+g}" if rotation_deg_per_step else "")
-    plot_looming(results, out / f"looming_{tag}.png")
-    plot_density(results[0], out / f"density_{tag}_{results[0].method}.png")
+    if figures:
+        plot_looming(results, out / f"looming_{tag}.png")
+        plot_density(results[0], out / f"density_{tag}_{results[0].method}.png")
     if as_json:
         payload = results[0].to_dict() if len(results) == 1 else {"results": [r.to_dict() for r in results]}
         typer.echo(json.dumps(payload, indent=2))
