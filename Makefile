@@ -36,9 +36,11 @@ demo: $(VENV)/.stamp-py
 # over the cores (their threads cost 15-20 CPU-seconds of the suite's ~150 here); a test
 # file's tests on one worker, so its module fixtures (rendered scenes) are made once; bytecode
 # written (an environment that sets PYTHONDONTWRITEBYTECODE would make every process the tests
-# start, pools, Ray workers and CLI runs, compile the package again).
+# start, pools, Ray workers and CLI runs, compile the package again); the two longest files
+# first, so that the short ones even out the workers' ends (pytest skips them in tests/ after).
+LONG_TESTS := tests/test_sim_tracking.py tests/test_sim.py
 test: $(VENV)/.stamp-py
-	PYTHONDONTWRITEBYTECODE= OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 OPENCV_FOR_THREADS_NUM=1 LP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile tests
+	PYTHONDONTWRITEBYTECODE= OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 OPENCV_FOR_THREADS_NUM=1 LP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile $(LONG_TESTS) tests
 
 bench: $(VENV)/.stamp-py
 	$(VENV)/bin/looming bench --out results/bench

@@ -5,34 +5,14 @@ from __future__ import annotations
 
 import multiprocessing
 import time
-from pathlib import Path
 
 import pytest
 
+# the units live in a module without pytest: each worker process imports it (pytest costs 0.2 s a process)
+from parallel_units import always_fails, bad_input, flaky, square
+
 from looming import LoomingError
 from looming.core.parallel import ParallelConfig, UnitEvent, run_units
-
-
-def square(x: int) -> int:
-    return x * x
-
-
-def flaky(arg: tuple[str, int]) -> int:
-    """Fails the first time it sees each value (a marker file says it has), then squares it."""
-    folder, x = arg
-    marker = Path(folder) / f"seen{x}"
-    if x % 2 == 1 and not marker.exists():
-        marker.write_text("1")
-        raise RuntimeError(f"transient failure on {x}")
-    return x * x
-
-
-def always_fails(x: int) -> int:
-    raise RuntimeError(f"broken unit {x}")
-
-
-def bad_input(x: int) -> int:
-    raise LoomingError(f"unit {x} has bad input")
 
 
 @pytest.mark.parametrize("workers", [1, 2])

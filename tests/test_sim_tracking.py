@@ -201,7 +201,7 @@ def test_oracle_sighting_of_a_box_bounds_its_corners():
 
 
 # --- serial = processes = Ray ---------------------------------------------------------------
-FAST = SimConfig(world=WorldConfig(course_length_m=6.5), time_limit_s=1.0)
+FAST = SimConfig(world=WorldConfig(course_length_m=6.5), time_limit_s=0.7)  # 14 steps, a sighting in each episode
 
 
 def _records(parallel, perception="measured", n=2):
@@ -225,7 +225,7 @@ def test_cli_simulate_workers_json_equals_serial(capsys):
     outs = []
     for extra in ([], ["--workers", "2"]):
         code = main(
-            ["simulate", "--episodes", "2", "--obstacles", "4", "--perception", "measured", "--moving", "--world", "mixed", "--seed", "7", "--time-limit", "1", "--json", *extra]
+            ["simulate", "--episodes", "2", "--obstacles", "4", "--perception", "measured", "--moving", "--world", "mixed", "--seed", "7", "--time-limit", "0.7", "--json", *extra]
         )
         assert code == 0
         d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
@@ -233,5 +233,5 @@ def test_cli_simulate_workers_json_equals_serial(capsys):
         d.pop("timing")
         outs.append(d)
     assert outs[0] == outs[1] and len(outs[0]["episode_results"]) == 2
-    # the images were measured: a looming from them within the episodes' second
+    # the images were measured: a looming from them within the episodes' 0.7 s
     assert any(e["n_sightings"] >= 1 and e["method"] == "robust" for e in outs[0]["episode_results"])
