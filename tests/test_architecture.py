@@ -95,6 +95,8 @@ def test_layer_imports_follow_the_architecture(path):
 
 
 def test_the_library_loads_no_plotting_cli_or_simulator():
+    """Every layer below the command line at once (looming.robust, looming.video and
+    looming.evaluation.bench alone each import a subset of these, so load no more)."""
     code = (
         "import sys, looming, looming.core.estimator, looming.paper, looming.robust, looming.baselines.horn, "
         "looming.baselines.ecc_affine, looming.baselines.flow_divergence, looming.baselines.keypoint_scale, "

@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -102,9 +100,3 @@ def test_failed_plot_leaves_no_png(tmp_path, monkeypatch):
     with pytest.raises(OSError):
         plot_bench(rows, tmp_path / "bench.png")
     assert list(tmp_path.iterdir()) == []
-
-
-def test_bench_module_does_not_import_matplotlib():
-    code = "import sys, looming.evaluation.bench, looming.baselines.horn; print('matplotlib' in sys.modules, 'typer' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["False", "False"]

@@ -209,15 +209,6 @@ def test_point_leaving_the_image_is_lost():
     assert not steps[3].valid and steps[3].reason.startswith("fixation lost")
 
 
-def test_core_imports_no_cli_or_plotting():
-    import subprocess
-    import sys
-
-    code = "import sys, looming.video, looming.video; print(sorted(m for m in ('matplotlib', 'typer', 'rich') if m in sys.modules))"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "[]"
-
-
 def test_free_camera_scene_ground_truth_by_hand():
     cam = Camera(512, 512, 800.0)
     sc = FreeCameraScene(camera=cam, yaw_deg=10.0)  # heading 0: straight at P, 20 mm per 1 s frame

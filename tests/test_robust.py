@@ -8,8 +8,6 @@ with every texture is ``benchmarks/robust_suite.py``.
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 
 import cv2
 import numpy as np
@@ -293,12 +291,6 @@ def test_cli_experiment_approach_robust(capsys):
     assert rc == 0
     out = capsys.readouterr().out
     assert '"robust"' in out and "median_rel_err" in out
-
-
-def test_core_imports_no_plotting_or_cli():
-    code = "import sys, looming.robust; print('matplotlib' in sys.modules, 'typer' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["False", "False"]
 
 
 def test_blurred_noisy_camera_with_known_blur():
