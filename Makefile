@@ -37,10 +37,12 @@ demo: $(VENV)/.stamp-py
 # file's tests on one worker, so its module fixtures (rendered scenes) are made once; bytecode
 # written (an environment that sets PYTHONDONTWRITEBYTECODE would make every process the tests
 # start, pools, Ray workers and CLI runs, compile the package again); the two longest files
-# first, so that the short ones even out the workers' ends (pytest skips them in tests/ after).
+# first, so that the short ones even out the workers' ends (the files listed one by one: pytest 9
+# merges a folder with the files in it and would collect them in name order).
 LONG_TESTS := tests/test_sim_tracking.py tests/test_sim.py
+TEST_FILES := $(LONG_TESTS) $(filter-out $(LONG_TESTS),$(sort $(wildcard tests/test_*.py)))
 test: $(VENV)/.stamp-py
-	PYTHONDONTWRITEBYTECODE= OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 OPENCV_FOR_THREADS_NUM=1 LP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile $(LONG_TESTS) tests
+	PYTHONDONTWRITEBYTECODE= OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 OPENCV_FOR_THREADS_NUM=1 LP_NUM_THREADS=1 $(PY) -m pytest -q -n 2 --dist loadfile $(TEST_FILES)
 
 bench: $(VENV)/.stamp-py
 	$(VENV)/bin/looming bench --out results/bench

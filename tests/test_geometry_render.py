@@ -117,6 +117,8 @@ def test_block_mean_is_numpys_mean_to_the_bit(s):
     for h, w in ((1, 1), (1, 2), (3, 1), (7, 300), (40, 41)):
         acc = (rng.random((h * s, w * s)) * rng.choice([1e-3, 1.0, 1e3], size=(h * s, w * s))).astype(np.float32)
         assert np.array_equal(_block_mean(acc, h, s, w), acc.reshape(h, s, w, s).mean(axis=(1, 3)))
+    zeros = np.full((2 * s, 3 * s), -0.0, np.float32)  # (NumPy's sums start from +0: the sign of zero too)
+    assert np.array_equal(np.signbit(_block_mean(zeros, 2, s, 3)), np.signbit(zeros.reshape(2, s, 3, s).mean(axis=(1, 3))))
 
 
 @pytest.mark.parametrize("distortion", [None, (-0.2, 0.05, 0.001, -0.001)])

@@ -66,7 +66,8 @@ def approach(
             f"median rel err {format_percent(s['median_rel_err'], 1, 'n/a', '%')}, p90 {format_percent(s['p90_rel_err'], 1, 'n/a', '%')}, "
             f"slant MAE {format_value(s['slant_mae_deg'], digits=1, missing='n/a')} deg, valid {format_percent(s['valid_fraction'], 0, unit='%')}"
         )
-    typer.echo(f"figures in {out}/")
+    if figures:
+        typer.echo(f"figures in {out}/")
 
 
 def run_suite_with_progress(textures: list[str], methods: list[str], quiet: bool, hindsight: bool = False, **scene_kw):

@@ -141,7 +141,7 @@ def plot_bench(rows: Sequence["BenchRow"], path: str | os.PathLike[str]) -> Path
         ax.set_xscale("log")
         ax.set_yscale("log")
         plain_log_labels(ax.xaxis, minor=False)
-        plain_log_labels(ax.yaxis, minor=False)
+        plain_log_labels(ax.yaxis)
         ax.tick_params(labelbottom=True)
         ax.set_title(cond)
         ax.set_xlabel("ms per frame (200 x 200 window)")

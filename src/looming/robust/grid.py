@@ -93,7 +93,8 @@ def _grid(
             continue
         w = (tu[near][None, :] * tp_all)[ok]  # each orientation's weights, one after the other
         used = counts > 0
-        sums = np.add.reduceat(w, (np.cumsum(counts) - counts)[used])  # each orientation's sum
+        # each orientation's sum, by np.sum on its own run of weights (NumPy's pairwise order, as before)
+        sums = np.array([seg.sum() for seg in np.split(w, np.cumsum(counts[used])[:-1])])
         rows.append(np.repeat(np.flatnonzero(used) * u.size + i, counts[used]))
         cols.append(np.broadcast_to(sel[near], ok.shape)[ok])
         vals.append(w / np.repeat(sums, counts[used]))

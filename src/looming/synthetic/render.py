@@ -219,8 +219,10 @@ def _sample(
     if not magnified:
         # magnified throughout this band: level 0 with weight 1 (lod 0, what the blend below gives);
         # the footprint (below) is largest where |den| is least
-        with np.errstate(divide="ignore", invalid="ignore"):  # (den 0: an infinite footprint, not magnified)
-            magnified = bool(np.sqrt(det_g / np.abs(den).min() ** 3) / s <= 1.0)
+        # (below 1 - 1e-9: a band whose footprint comes within rounding of 1 takes the blend below,
+        # as the whole frame did; den 0 is an infinite footprint, not magnified)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            magnified = bool(np.sqrt(det_g / np.abs(den).min() ** 3) / s < 1.0 - 1e-9)
     if magnified:
         mapx, mapy = _texel_map(U, 1.0, in_place=True), _texel_map(V, 1.0, in_place=True)
         return cv2.remap(levels[0], mapx, mapy, interpolation=cv2.INTER_LINEAR, borderMode=border)
@@ -230,7 +232,7 @@ def _sample(
     lod = np.log2(np.maximum(footprint, 1e-12))
     lod = np.clip(lod, 0.0, len(levels) - 1)
     acc = np.zeros(den.shape, dtype=np.float32)
-    lo = np.floor(lod).astype(np.int8)  # (0 .. a few dozen levels)
+    lo = np.floor(lod).astype(int)
     frac = (lod - lo).astype(np.float32)
     one_minus = 1.0 - frac
     for k in range(int(lo.min()), int(min(lo.max() + 1, len(levels) - 1)) + 1):
@@ -273,6 +275,7 @@ def _block_mean(acc: np.ndarray, h: int, s: int, w: int) -> np.ndarray:
             total = row
         else:
             total += row
+    total += np.float32(0.0)  # NumPy's sums start from +0: -0 becomes +0, nothing else changes
     return (total.astype(np.float64) / (s * s)).astype(np.float32)
 
 

@@ -41,14 +41,26 @@ def series_with_gaps(records: list[dict[str, Any]], key: str = "looming_per_s", 
     return np.array(t, dtype=float), np.array(v, dtype=float)
 
 
-def plain_log_labels(axis: Any, minor: bool = True) -> None:
+def plain_log_labels(axis: Any, minor: bool | None = None) -> None:
     """Label a log axis with plain numbers (``2``, ``10``, ``1000``, ``0.5``) rather than ``2 x 10^0``:
     easier to read at these scales, and no mathtext to lay out (most of a small figure's drawing time).
-    ``minor``: the 2 and 5 of each decade labelled too (for an axis spanning about a decade)."""
-    from matplotlib.ticker import FuncFormatter, NullFormatter
+    ``minor``: label the 2 and 5 of each decade too (True), never (False), or while the axis spans
+    less than about a decade and a half, as matplotlib's own log labels do (None)."""
+    from matplotlib.ticker import Formatter, FuncFormatter
+
+    class _Minor(Formatter):
+        def __call__(self, x: float, pos: int | None = None) -> str:
+            if minor is False:
+                return ""
+            if minor is None and self.axis is not None:
+                lo, hi = sorted(abs(v) for v in self.axis.get_view_interval())
+                if lo <= 0 or hi / lo > 30.0:
+                    return ""
+            text = f"{x:g}"
+            return text if text[0] in "25" else ""
 
     axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-    axis.set_minor_formatter(FuncFormatter(lambda v, _: f"{v:g}" if f"{v:g}"[0] in "25" else "") if minor else NullFormatter())
+    axis.set_minor_formatter(_Minor())
 
 
 def ttc_axis_limits(ttc: np.ndarray, floor: float = 1e-2) -> tuple[float, float] | None:
@@ -134,7 +146,7 @@ def write_plot(
     marks = [e["ttc_s"] for e in evs if e["ttc_s"] is not None] + ([warn_ttc_s] if warn_ttc_s is not None else [])
     lim = ttc_axis_limits(np.concatenate([ttc, np.array(marks, dtype=float)]) if marks else ttc)
     a2.set_yscale("log")
-    plain_log_labels(a2.yaxis)
+    plain_log_labels(a2.yaxis, minor=True)
     if lim is not None:
         a2.set_ylim(*lim)
     if warn_ttc_s is not None:
