@@ -217,10 +217,9 @@ def _sample(
     V += G[1, 2]
     V /= den
     if not magnified:
-        # magnified throughout this band: level 0 with weight 1 (lod 0, what the blend below gives);
-        # the footprint (below) is largest where |den| is least
-        # (below 1 - 1e-9: a band whose footprint comes within rounding of 1 takes the blend below,
-        # as the whole frame did; den 0 is an infinite footprint, not magnified)
+        # Magnified throughout this band: level 0 with weight 1, what the blend below gives. The
+        # footprint is largest where |den| is least; one within rounding of 1 (or infinite, den 0)
+        # takes the blend, as the whole frame did.
         with np.errstate(divide="ignore", invalid="ignore"):
             magnified = bool(np.sqrt(det_g / np.abs(den).min() ** 3) / s < 1.0 - 1e-9)
     if magnified:
@@ -249,9 +248,11 @@ def _sample(
 def _texel_map(U: np.ndarray, scale: float, in_place: bool = False) -> np.ndarray:
     """``((U + 0.5) / scale - 0.5)`` as float32, the coordinate on a mip level of ``scale``
     (one temporary, not three; none with ``in_place``, which overwrites ``U``)."""
-    t = U if in_place else U + 0.5
     if in_place:
-        t += 0.5
+        U += 0.5
+        t = U
+    else:
+        t = U + 0.5
     if scale != 1.0:  # (x / 1.0 is x)
         t /= scale
     t -= 0.5
@@ -266,15 +267,16 @@ def _block_mean(acc: np.ndarray, h: int, s: int, w: int) -> np.ndarray:
     if s == 1 or s >= 8 or w == 1:
         return acc.reshape(h, s, w, s).mean(axis=(1, 3))
     a = acc.reshape(h, s, w, s)
-    total = None
-    for i in range(s):
-        row = a[:, i, :, 0].copy()
+
+    def row_sum(i: int) -> np.ndarray:
+        r = a[:, i, :, 0].copy()
         for j in range(1, s):
-            row += a[:, i, :, j]
-        if total is None:
-            total = row
-        else:
-            total += row
+            r += a[:, i, :, j]
+        return r
+
+    total = row_sum(0)
+    for i in range(1, s):
+        total += row_sum(i)
     total += np.float32(0.0)  # NumPy's sums start from +0: -0 becomes +0, nothing else changes
     return (total.astype(np.float64) / (s * s)).astype(np.float32)
 
