@@ -106,7 +106,8 @@ class HeadConfig:
     scan_center_limit_rad : float
         Bound on ``|c|``.
     scan_rate_rad_s : float
-        Pan speed while scanning.
+        Pan speed while scanning (150 degrees/s: at 110 the scan missed a cylinder the vehicle
+        then grazed, in 2 of the 100 benchmark episodes; docs/simulation.md).
     tilt_rad : float
         Fixed upward tilt: it keeps the horizon out of the central window.
     fixation_frames : int
@@ -115,7 +116,7 @@ class HeadConfig:
 
     scan_amplitude_rad: float = math.radians(40.0)
     scan_center_limit_rad: float = math.radians(40.0)
-    scan_rate_rad_s: float = math.radians(110.0)
+    scan_rate_rad_s: float = math.radians(150.0)
     tilt_rad: float = math.radians(9.0)
     fixation_frames: int = 6
 
