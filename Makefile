@@ -20,10 +20,12 @@ $(VENV)/.stamp-deb:
 	fi
 	@touch $@
 
+# --no-compile: pip would byte-compile every installed module (Ray, SciPy, matplotlib: 20 of the
+# install's 36 s here); Python compiles the ones a run imports, once, on first import instead.
 $(VENV)/.stamp-py: pyproject.toml $(VENV)/.stamp-deb
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e ".[sim,test,cluster,robotics]"
+	$(PY) -m pip install -q --no-compile -e ".[sim,test,cluster,robotics]"
 	@touch $@
 
 venv deps: $(VENV)/.stamp-py
