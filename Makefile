@@ -20,11 +20,17 @@ $(VENV)/.stamp-deb:
 	fi
 	@touch $@
 
+# The venv without ensurepip's pip: the machine's pip puts a current pip into it, uncompiled (1.5 s
+# against 5.3 s for venv + ensurepip + upgrade); where the machine's pip cannot (no pip, or one
+# older than 22.3, which has no --python), the usual venv and upgrade.
 # --no-compile: pip would byte-compile every installed module (Ray, SciPy, matplotlib: 20 of the
 # install's 36 s here); Python compiles the ones a run imports, once, on first import instead.
 $(VENV)/.stamp-py: pyproject.toml $(VENV)/.stamp-deb
-	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
-	$(PY) -m pip install -q --upgrade pip
+	@if ! $(PY) -m pip --version >/dev/null 2>&1; then \
+	  echo "creating $(VENV)"; \
+	  { $(PYTHON) -m venv --without-pip $(VENV) && $(PYTHON) -m pip --python $(PY) install -q --no-compile --upgrade pip; } >/dev/null 2>&1 \
+	  || { $(PYTHON) -m venv $(VENV) && $(PY) -m pip install -q --upgrade pip; }; \
+	fi
 	$(PY) -m pip install -q --no-compile -e ".[sim,test,cluster,robotics]"
 	@touch $@
 
