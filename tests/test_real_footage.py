@@ -53,6 +53,18 @@ def test_fit_looming_rejects_an_outlier():
     assert w[4] < 0.2 and np.all(np.delete(w, 4) > 0.9)
 
 
+def test_the_fits_short_median_is_numpys_to_the_bit():
+    from looming.core.kinematics import _median
+
+    rng = np.random.default_rng(3)
+    for n in list(range(1, 20)) * 40:
+        a = np.abs(rng.normal(0.0, rng.choice([1e-6, 1e-3, 1.0]), n))
+        if rng.random() < 0.2:
+            a[: n // 2] = a[0]  # ties
+        assert np.float64(_median(a)).tobytes() == np.float64(np.median(a)).tobytes()
+    assert math.isnan(_median(np.array([1.0, np.nan, 2.0])))
+
+
 # --- the image's slant rate only on evidence of turning -------------------------------------
 
 

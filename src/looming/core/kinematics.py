@@ -99,6 +99,16 @@ def looming_from_log_range_ratios(baselines_s: np.ndarray, log_range_ratios: np.
     return float((w * x * y).sum() / den)
 
 
+def _median(a: np.ndarray) -> float:
+    """``float(np.median(a))`` of a short finite 1-D array, without NumPy's per-call overhead
+    (the same value to the bit: the middle element, or the two middle ones' sum halved)."""
+    if a.size > 16 or not np.isfinite(a).all():
+        return float(np.median(a))
+    v = sorted(a.tolist())
+    n = len(v)
+    return v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2.0
+
+
 def fit_looming(
     pairs: list[tuple[float, float, float]] | np.ndarray,
     t_now_s: float,
@@ -150,21 +160,22 @@ def fit_looming(
     prior_w = noise_floor / (1.0 / span**2)  # beta ~ 1/span^2 moves ell by ~1: held unless the data say so
     for _ in range(max(1, iterations)):
         Da, Db = 1.0 - L * ta + beta * ta**2, 1.0 - L * tb + beta * tb**2
-        if np.any(Da <= 0) or np.any(Db <= 0):
+        if (Da <= 0).any() or (Db <= 0).any():
             return math.nan, math.nan, w
         pred = np.log(Da) - np.log(Db)
         r = ell - pred
-        J = np.stack([-ta / Da + tb / Db, ta**2 / Da - tb**2 / Db], axis=1)
-        s = max(1.4826 * float(np.median(np.abs(r))), noise_floor)
-        w = w_recent / np.maximum(1.0, np.abs(r) / (outlier_sigma * s))
+        abs_r = np.abs(r)
+        s = max(1.4826 * _median(abs_r), noise_floor)
+        w = w_recent / np.maximum(1.0, abs_r / (outlier_sigma * s))
         sw = np.sqrt(w)
         if quad:
+            J = np.stack([-ta / Da + tb / Db, ta**2 / Da - tb**2 / Db], axis=1)
             A = np.vstack([J * sw[:, None], [0.0, prior_w]])
             b = np.concatenate([r * sw, [-prior_w * beta]])
             d, *_ = np.linalg.lstsq(A, b, rcond=None)
             L, beta = L + float(d[0]), beta + float(d[1])
         else:
-            j0 = J[:, 0] * sw
+            j0 = (-ta / Da + tb / Db) * sw
             den = float(j0 @ j0)
             if not den > 0:
                 return math.nan, math.nan, w
