@@ -20,21 +20,24 @@ $(VENV)/.stamp-deb:
 	fi
 	@touch $@
 
-# The venv without ensurepip's pip: the machine's pip puts a current pip and uv into it, uncompiled
-# (1.5 s against 5.3 s for venv + ensurepip + upgrade); where it cannot (no pip, or one older than
-# 22.3, which has no --python), the usual venv and upgrade.  The packages by uv (5 s here, against 17 s
-# for pip, which spends 12 s parsing the indexes' pages), else by pip; neither byte-compiles them
-# (pip's compiling of every module took 20 s more): Python compiles the ones a run imports, once.
-# uv reads PyPI (and UV_INDEX_URL etc.), not pip's configuration: where it fails, pip does the install.
+# The venv without ensurepip's pip: the machine's pip puts a current pip into it, uncompiled (1.5 s
+# against 5.3 s for venv + ensurepip + upgrade); where it cannot (no pip, or one older than 22.3,
+# which has no --python), the usual venv and upgrade.  Then uv, where it can be had.  The packages by
+# uv (5 s here, against 17 s for pip, which spends 12 s parsing the indexes' pages), else by pip;
+# neither byte-compiles them (pip's compiling of every module took 20 s more): Python compiles the
+# ones a run imports, once.  uv reads PyPI (and UV_INDEX_URL etc.), not pip's configuration: behind
+# a pip.conf mirror, `make test USE_UV=0` installs with pip; where uv fails, pip does the install.
 EXTRAS := .[sim,test,cluster,robotics]
+USE_UV ?= 1
 $(VENV)/.stamp-py: pyproject.toml $(VENV)/.stamp-deb
 	@if ! $(PY) -m pip --version >/dev/null 2>&1; then \
 	  echo "creating $(VENV)"; \
-	  { $(PYTHON) -m venv --without-pip $(VENV) && $(PYTHON) -m pip --python $(PY) install -q --no-compile --upgrade pip uv; } >/dev/null 2>&1 \
+	  { $(PYTHON) -m venv --without-pip $(VENV) && $(PYTHON) -m pip --python $(PY) install -q --no-compile --upgrade pip; } >/dev/null 2>&1 \
 	  || { $(PYTHON) -m venv $(VENV) && $(PY) -m pip install -q --upgrade pip; }; \
 	fi
+	@if [ "$(USE_UV)" = 1 ] && [ ! -x $(VENV)/bin/uv ]; then $(PY) -m pip install -q --no-compile uv >/dev/null 2>&1 || echo "(no uv: the packages by pip)"; fi
 	@echo "installing the Python packages: $(EXTRAS)"
-	@if [ -x $(VENV)/bin/uv ] && UV_LINK_MODE=copy $(VENV)/bin/uv pip install -q --python $(PY) -e "$(EXTRAS)"; then :; \
+	@if [ "$(USE_UV)" = 1 ] && [ -x $(VENV)/bin/uv ] && UV_LINK_MODE=copy $(VENV)/bin/uv pip install -q --python $(PY) -e "$(EXTRAS)"; then :; \
 	else echo "(with pip)"; $(PY) -m pip install -q --no-compile -e "$(EXTRAS)"; fi
 	@touch $@
 

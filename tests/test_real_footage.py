@@ -57,12 +57,29 @@ def test_the_fits_short_median_is_numpys_to_the_bit():
     from looming.core.kinematics import _median
 
     rng = np.random.default_rng(3)
-    for n in list(range(1, 20)) * 40:
+    for n in list(range(1, 17)) * 40:
         a = np.abs(rng.normal(0.0, rng.choice([1e-6, 1e-3, 1.0]), n))
         if rng.random() < 0.2:
             a[: n // 2] = a[0]  # ties
         assert np.float64(_median(a)).tobytes() == np.float64(np.median(a)).tobytes()
     assert math.isnan(_median(np.array([1.0, np.nan, 2.0])))
+    with pytest.warns(RuntimeWarning):  # NumPy's own 'mean of empty slice'
+        assert math.isnan(_median(np.zeros(0)))
+
+
+@pytest.mark.parametrize("pairs, t_now, model, recency, looming_hex, beta_hex", [
+    # the values of fit_looming before its per-call overhead was removed (commit 10fa3d5)
+    ([(0.0, 1.0, 0.0201), (0.0, 2.0, 0.0405), (0.0, 3.0, 0.0622), (3.0, 4.0, 0.0209)], 4.0, "constant_speed", 0.6, "0x1.637443c47e5f8p-6", "0x0.0p+0"),
+    ([(0.0, 1.0, 0.0201), (0.0, 2.0, 0.0905), (0.0, 3.0, 0.0622), (3.0, 4.0, 0.0209), (3.0, 5.0, 0.0431)], 5.0, "constant_speed", 1.0, "0x1.73fe61397aaf9p-6", "0x0.0p+0"),
+    ([(0.5, 0.6, 0.006153277281631694), (0.5, 0.7, 0.012120003616549128), (0.5, 0.8, 0.017191497110061044), (0.5, 0.9, 0.022159718064732256),
+      (0.5, 1.0, 0.02621730831737336)], 1.0, "constant_acceleration", 1.0, "0x1.44ebc6fa5bf94p-5", "0x1.bca8918367263p-6"),
+    ([(0.0, 1.0, 0.02), (2.0, 1.5, 0.01), (1.0, 2.0, float("nan")), (1.0, 3.0, 0.041)], 3.0, "constant_speed", 0.6, "0x1.5718159a8b516p-6", "0x0.0p+0"),
+])
+def test_fit_looming_gives_its_earlier_values(pairs, t_now, model, recency, looming_hex, beta_hex):
+    # the same bits on the machine that stored them; a 1e-12 margin for other CPUs' NumPy log
+    L, beta, _ = fit_looming(pairs, t_now, model, 2.5, recency=recency)
+    assert L == pytest.approx(float.fromhex(looming_hex), rel=1e-12, abs=0)
+    assert beta == pytest.approx(float.fromhex(beta_hex), rel=1e-12, abs=1e-300)
 
 
 # --- the image's slant rate only on evidence of turning -------------------------------------

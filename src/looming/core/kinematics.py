@@ -100,9 +100,10 @@ def looming_from_log_range_ratios(baselines_s: np.ndarray, log_range_ratios: np.
 
 
 def _median(a: np.ndarray) -> float:
-    """``float(np.median(a))`` of a short finite 1-D array, without NumPy's per-call overhead
-    (the same value to the bit: the middle element, or the two middle ones' sum halved)."""
-    if a.size > 16 or not np.isfinite(a).all():
+    """``float(np.median(a))`` of a short, finite, non-negative 1-D array (``|r|``), without
+    NumPy's per-call overhead (the same value to the bit: the middle element, or the two middle
+    ones' sum halved); anything else goes to ``np.median``."""
+    if a.ndim != 1 or not 0 < a.size <= 16 or not np.isfinite(a).all():
         return float(np.median(a))
     v = sorted(a.tolist())
     n = len(v)
