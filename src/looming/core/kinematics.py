@@ -169,14 +169,15 @@ def fit_looming(
         s = max(1.4826 * _median(abs_r), noise_floor)
         w = w_recent / np.maximum(1.0, abs_r / (outlier_sigma * s))
         sw = np.sqrt(w)
+        dL = -ta / Da + tb / Db  # d pred / d L
         if quad:
-            J = np.stack([-ta / Da + tb / Db, ta**2 / Da - tb**2 / Db], axis=1)
+            J = np.stack([dL, ta**2 / Da - tb**2 / Db], axis=1)
             A = np.vstack([J * sw[:, None], [0.0, prior_w]])
             b = np.concatenate([r * sw, [-prior_w * beta]])
             d, *_ = np.linalg.lstsq(A, b, rcond=None)
             L, beta = L + float(d[0]), beta + float(d[1])
         else:
-            j0 = (-ta / Da + tb / Db) * sw
+            j0 = dL * sw
             den = float(j0 @ j0)
             if not den > 0:
                 return math.nan, math.nan, w
