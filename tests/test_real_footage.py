@@ -219,15 +219,17 @@ def test_unknown_point_ids_are_one_line_errors(capsys):
 
 
 def test_robust_on_the_kitti_lead_car():
-    """The default method, the true track of two points, 64 px window, frames 0-59: measured 12.7 %
-    and 12.8 % median relative error (the issue's target, 6 %, is not met: docs/robust.md); held
-    here at 16 %, and better than what it read before this work (27 % with the image's slant rate)."""
+    """The default method, the true track of two points, 64 px window, frames 0-59: measured 4.8 %
+    and 6.0 % median relative error with the direct refinement, 11.9 % and 13.4 % with the spectrum
+    alone (``direct_refine=False``); held here at 8 %, and the refinement must beat the spectrum."""
     seq = load_sequence(kitti_or_skip(), max_frames=60)
     for p in seq.points[:2]:
         r = run_point(seq, p, "robust", 64, "given")
         s = score_series(r["looming_per_s"], p.looming_per_s, seq.t_s)
-        assert s["median_rel_err"] < 0.16, p.id
+        assert s["median_rel_err"] < 0.08, p.id
         assert s["valid_fraction"] > 0.95
+        r0 = run_point(seq, p, "robust:direct_refine=false", 64, "given")
+        assert s["median_rel_err"] < score_series(r0["looming_per_s"], p.looming_per_s, seq.t_s)["median_rel_err"], p.id
 
 
 def test_evaluate_command_on_kitti_writes_table_json_and_plots(tmp_path, capsys):

@@ -25,7 +25,7 @@ import numpy as np
 
 from .results import LoomingError
 
-__all__ = ["SCHEMES", "looming_from_log_scale", "log_scale_from_looming", "looming_from_log_range_ratios", "fit_looming"]
+__all__ = ["SCHEMES", "looming_from_log_scale", "log_scale_from_looming", "looming_from_log_range_ratios", "fit_looming", "fit_looming_track"]
 
 SCHEMES = ("constant_speed", "second_order", "backward")
 
@@ -182,6 +182,82 @@ def fit_looming(
             if not den > 0:
                 return math.nan, math.nan, w
             L += float(j0 @ (r * sw)) / den
+        if not math.isfinite(L):
+            return math.nan, math.nan, w
+    return L, beta, w
+
+
+def fit_looming_track(
+    t_s: np.ndarray | list[float],
+    log_range: np.ndarray | list[float],
+    t_now_s: float,
+    model: str = "constant_speed",
+    outlier_sigma: float = 2.5,
+    iterations: int = 4,
+    noise_floor: float = 1e-4,
+    recency: float = 1.0,
+) -> tuple[float, float, np.ndarray]:
+    """Looming at ``t_now_s`` fitted to a track of log ranges (the temporal model over frames).
+
+    ``log_range[i] = ln(R_0 / R(t_i))`` up to an unknown constant (a chain of
+    matches from any start).  The model is the one of :func:`fit_looming`,
+
+    .. math:: y(\\tau) = c - \\ln(1 - L \\tau + \\beta \\tau^2), \\qquad \\tau = t - t_\\text{now},
+
+    with the offset ``c`` free, so that no frame (not the newest, not the
+    first) is special, and the fit's lag at a changing speed is that of the
+    track's span, whatever baselines the matches had.  Exact at constant
+    closing speed (``beta = 0``); ``model="constant_acceleration"`` frees
+    ``beta`` from four frames on (with the weak prior of :func:`fit_looming`).
+    Huber weights beyond ``outlier_sigma`` robust standard deviations (never
+    below ``noise_floor``), and ``recency ** k`` for the ``k``-th frame from
+    the newest.
+
+    Returns
+    -------
+    (looming_per_s, beta_per_s2, weights)
+        NaN looming when fewer than two finite frames are given.
+    """
+    t = np.asarray(t_s, dtype=float).ravel()
+    y = np.asarray(log_range, dtype=float).ravel()
+    if t.shape != y.shape:
+        raise ValueError(f"t_s and log_range differ in length ({t.size} and {y.size})")
+    ok = np.isfinite(t) & np.isfinite(y)
+    t, y = t[ok], y[ok]
+    if t.size < 2 or float(t.max() - t.min()) <= 0:
+        return math.nan, math.nan, np.zeros(t.size)
+    tau = t - t_now_s
+    # start: the line through the track
+    tc = tau - tau.mean()
+    L = float(tc @ (y - y.mean())) / float(tc @ tc)
+    beta = 0.0
+    quad = model == "constant_acceleration" and t.size >= 4
+    rank = np.argsort(np.argsort(-t, kind="stable"), kind="stable")
+    w_recent = recency ** rank if recency < 1.0 else np.ones(t.size)
+    span = float(max(-tau.min(), 1e-9))
+    prior_w = noise_floor * span**2
+    w = w_recent
+    for _ in range(max(1, iterations)):
+        D = 1.0 - L * tau + beta * tau**2
+        if (D <= 0).any():
+            return math.nan, math.nan, w
+        f = -np.log(D)
+        c = float(w @ (y - f)) / float(w.sum())
+        r = y - (c + f)
+        abs_r = np.abs(r)
+        sc = max(1.4826 * _median(abs_r), noise_floor)
+        w = w_recent / np.maximum(1.0, abs_r / (outlier_sigma * sc))
+        sw = np.sqrt(w)
+        cols = [np.ones_like(tau), tau / D] + ([-(tau**2) / D] if quad else [])
+        J = np.stack(cols, axis=1) * sw[:, None]
+        b = r * sw
+        if quad:
+            J = np.vstack([J, [0.0, 0.0, prior_w]])
+            b = np.concatenate([b, [-prior_w * beta]])
+        d, *_ = np.linalg.lstsq(J, b, rcond=None)
+        L += float(d[1])
+        if quad:
+            beta += float(d[2])
         if not math.isfinite(L):
             return math.nan, math.nan, w
     return L, beta, w

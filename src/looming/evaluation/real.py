@@ -176,7 +176,8 @@ def run_point(seq: RealSequence, point: TruthPoint, method: str, window_px: int,
             valid[k], reasons = e.valid, reasons + [e.reason]
             est_L[k] = e.looming_per_s if e.valid else np.nan
     else:
-        vest = VideoLoomingEstimator(seq.camera, window_px, method, fixation=point.uv_frame0)
+        # no re-fixation: a new point would be another surface than the labelled one
+        vest = VideoLoomingEstimator(seq.camera, window_px, method, fixation=point.uv_frame0, refixate=False)
         for k in range(n):
             e = vest.update(seq.frames[k], float(seq.t_s[k]))
             valid[k], reasons = e.valid, reasons + [e.reason]

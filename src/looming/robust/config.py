@@ -172,6 +172,63 @@ class RobustConfig:
     confidence_contrast_factor : float
         Confidence falls linearly below ``confidence_contrast_factor *
         min_contrast``.
+    direct_below_px : int
+        The direct refinement runs for windows smaller than this (larger ones
+        hold enough texture for the spectrum alone, and the alignment's cost
+        grows with the window's area).
+    direct_history : int
+        With the direct refinement on, the keyframe is renewed when it is this
+        many frames old (instead of ``history``): the alignment's error grows
+        with the baseline (on KITTI's car, 0.0016 in log scale at one frame,
+        0.0022 at eight), and the track's fit gains nothing from older keyframes.
+    direct_refine : bool
+        Refine each match's log scale by a photometric affine alignment of the
+        keyframe's window onto the frame, started from the spectral match
+        (:mod:`looming.robust.direct`); the spectral value stands where the
+        alignment does not agree.
+    direct_max_px : int
+        Windows larger than this are aligned on a pyramid level of at most this side.
+    direct_iterations : int
+        Gauss-Newton iterations of the alignment at most.
+    direct_blur_px : float
+        Gaussian blur (px, at the alignment's level) of both images before aligning.
+    direct_tukey : float
+        From the third iteration on, pixels whose residual exceeds this many robust
+        standard deviations get no weight (Tukey's biweight): a part of the window
+        that moves otherwise drops out.
+    direct_min_corr : float
+        The alignment is used only if its final Hann-weighted correlation reaches this ...
+    direct_max_change : float
+        ... and its log scale lies within this of the spectral one ...
+    direct_max_se : float
+        ... and the fit's standard error of the log scale is at most this (off by default) ...
+    direct_min_kept : float
+        ... and its robust weights keep at least this share of the window's
+        structure (Hann weight times squared gradient): a fit that drops most of
+        it (a few dots the weights reject) says nothing.
+    direct_tolerance : float
+        The alignment stops when no affine entry changes by more than this.
+    direct_huber_iterations : int
+        Iterations with Huber weights before Tukey's (the fit first settles from the spectral start).
+    off_axis_correction : bool
+        When the fixation point is off the principal point (a window cut where a
+        tracked point is, with no virtual rotation), the image magnification
+        there is the ratio of the depths ``Z``, not of the ranges ``R = Z sec
+        theta``: ``ln(R_key / R_now) = s0 - ln(sec theta_now / sec theta_key)``,
+        ``theta`` the angle of the fixation ray from the optical axis, for a surface
+        facing the optical axis (a car's rear ahead, a wall the camera faces).
+        Exactly 0 at the principal point.
+    fusion_source : str
+        What the temporal model fits: ``"track"``, the log range of the last
+        ``fusion_frames`` frames (each frame's keyframe log range plus its match,
+        chained over keyframes), with a free offset, so that the keyframe's age
+        adds no lag; ``"pairs"``, the last ``fusion_pairs`` matches, each over
+        its baseline from the keyframe (lag up to half the keyframe's age when the
+        speed changes, but a bad long-baseline match is outvoted by the others);
+        ``"auto"``: the track when each of its frames was matched by the direct
+        refinement (every link of the chain precise), else the pairs.
+    fusion_frames : int
+        Frames in the ``"track"`` fit (the newest included; 2 is the last step alone).
     """
 
     min_wavelength_px: float = 4.0
@@ -215,6 +272,22 @@ class RobustConfig:
     min_spectral_overlap: float = 0.3
     perspective_min_log_scale: float = 0.02
     confidence_contrast_factor: float = 5.0
+    direct_refine: bool = True
+    direct_below_px: int = 128
+    direct_history: int = 4
+    direct_max_px: int = 128
+    direct_iterations: int = 5
+    direct_tolerance: float = 1e-4
+    direct_blur_px: float = 0.5
+    direct_tukey: float = 3.0
+    direct_min_corr: float = 0.8
+    direct_max_change: float = 0.1
+    direct_max_se: float = 1.0
+    direct_min_kept: float = 0.3
+    direct_huber_iterations: int = 2
+    off_axis_correction: bool = True
+    fusion_source: str = "auto"
+    fusion_frames: int = 4
 
     def __post_init__(self) -> None:
         check_ranges(self, {
@@ -223,14 +296,19 @@ class RobustConfig:
             "min_contrast": (0.0, 1.0), "max_fine_ratio": (0.0, 1e3), "min_match_corr": (-1.0, 1.0), "strain_noise": (0.0, 10.0),
             "min_motion_slant_change_rad": (0.0, 1.5), "fusion_recency": (0.0, 1.0), "renew_below_corr": (-1.0, 1.0), "renew_log_scale": (1e-4, 100.0),
             "blur_cut": (0.0, 1e3), "spectral_outlier_sigma": (0.0, 100.0),
+            "direct_max_px": (8, 100000), "direct_iterations": (1, 100), "direct_blur_px": (0.0, 20.0), "direct_tukey": (1.0, 100.0),
+            "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "fusion_frames": (2, 100), "direct_max_se": (0.0, 1e6), "direct_min_kept": (0.0, 1.0),
+            "direct_below_px": (0, 100000), "direct_history": (1, 1000), "direct_tolerance": (1e-9, 1.0), "direct_huber_iterations": (0, 100),
         })
+        if self.fusion_source not in ("auto", "track", "pairs"):
+            raise LoomingError(f"fusion_source must be 'auto', 'track' or 'pairs', got {self.fusion_source!r}")
         if not (np.isfinite(self.min_wavelength_px) and self.min_wavelength_px >= 2.0):
             raise LoomingError(f"min_wavelength_px must be >= 2, got {self.min_wavelength_px!r}")
         if not (0.0 <= self.blurred_min_wavelength_frac < self.max_wavelength_frac):
             raise LoomingError(f"blurred_min_wavelength_frac must be in [0, max_wavelength_frac), got {self.blurred_min_wavelength_frac!r}")
         if not (0.0 < self.max_wavelength_frac <= 0.5):
             raise LoomingError(f"max_wavelength_frac must be in (0, 0.5], got {self.max_wavelength_frac!r}")
-        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("history", 1), ("iterations", 1), ("slant_frames", 1), ("perspective_slant_every", 0), ("slant_rate_frames", 2), ("fusion_pairs", 1)):
+        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("history", 1), ("iterations", 1), ("slant_frames", 1), ("perspective_slant_every", 0), ("slant_rate_frames", 2), ("fusion_pairs", 1), ("direct_max_px", 8), ("direct_iterations", 1), ("fusion_frames", 2)):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < lo:
                 raise LoomingError(f"{name} must be an integer >= {lo}, got {v!r}")

@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import math
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from ..core.geometry import Camera
-from ..core.kinematics import fit_looming, looming_from_log_scale
+from ..core.kinematics import fit_looming, fit_looming_track, looming_from_log_scale
 from ..core.options import config_from_options
 from ..core.results import LoomingError, LoomingEstimate, SlantEstimate
 from .config import RobustConfig
+from .direct import DirectTemplate, direct_log_scale, direct_template
 from .grid import config_grid
 from .match import SpectralMatch, coarse_scale_rotation, match_spectra
 from .slant import perspective_tan_slant, spectral_slant, sub_window_spectra
@@ -32,6 +33,8 @@ class _Keyframe:
     log_range: float = 0.0  # ln(R_first / R_key) since the first frame of the run
     log_mean_scale: float = 0.0  # cumulative mean log magnification s0 (ln sqrt(gamma_first / gamma_key))
     n_frames: int = 0  # frames of the run up to the keyframe
+    xy: tuple[float, float] = (math.nan, math.nan)  # the fixation point in the keyframe
+    direct: DirectTemplate | None = None  # its window for the direct refinement
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,7 @@ class RobustMethod:
                 config_grid(self.window_px // 2, self.config)
             except LoomingError:
                 self._persp = False
+        self._direct = self.config.direct_refine and self.window_px < self.config.direct_below_px
         o = self.config.consensus_offset
         self._offsets: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
         if self.window_px < self.config.consensus_below_px and o > 0:
@@ -109,6 +113,7 @@ class RobustMethod:
         self._tan_xy: deque[tuple[float, float]] = deque(maxlen=cfg.slant_frames)  # perspective measurements
         self._persp_cache: tuple[float, float] | None = None
         self._pairs: deque[tuple[float, float, float]] = deque(maxlen=cfg.fusion_pairs)  # (t_key, t, ell)
+        self._track: deque[tuple[float, float, bool]] = deque(maxlen=cfg.fusion_frames)  # (t, ln(R_first / R), matched directly)
         self._strain_rates: deque[tuple[float, float]] = deque(maxlen=cfg.slant_rate_frames)
         self._frames_since_key = 0
 
@@ -248,6 +253,12 @@ class RobustMethod:
         conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr)
         return float(np.clip(conf_match, 0.0, 1.0) * min(1.0, spec.contrast / (cfg.confidence_contrast_factor * cfg.min_contrast)))
 
+    def _log_sec(self, xy: tuple[float, float]) -> float:
+        """``ln sec theta`` of the ray through pixel ``xy`` (0 at the principal point)."""
+        cx, cy = self.camera.principal_point
+        f = self.camera.focal_px
+        return 0.5 * math.log1p(((xy[0] - cx) ** 2 + (xy[1] - cy) ** 2) / (f * f))
+
     # -- keyframes -----------------------------------------------------------
     def _new_keyframe(self, gray: np.ndarray, fixation_xy: tuple[float, float], t_s: float, log_range: float, log_mean_scale: float,
                       n_frames: int, plain: list[LogPolarSpectrum | None] | None = None) -> None:
@@ -255,7 +266,11 @@ class RobustMethod:
         perspective slant on, its sub-window spectra."""
         specs = plain if plain is not None else self._spectra(gray, fixation_xy, 1.0)
         subs = tuple(sub_window_spectra(gray, fixation_xy, self.window_px, self.config)) if self._persp else ()
-        self._key = _Keyframe(t_s, tuple(specs), subs, log_range, log_mean_scale, n_frames)
+        tpl = direct_template(gray, fixation_xy, self.window_px, self.config) if self._direct else None
+        self._key = _Keyframe(t_s, tuple(specs), subs, log_range, log_mean_scale, n_frames, (float(fixation_xy[0]), float(fixation_xy[1])), tpl)
+        if n_frames == 0:  # the start of a run: the track's first frame
+            self._track.clear()
+            self._track.append((t_s, 0.0, True))
 
     def _renew_due(self, t_s: float, corr: float) -> bool:
         """Whether the next frame (one interval on) would be too old, too magnified or too
@@ -267,7 +282,7 @@ class RobustMethod:
             return True
         dt = t_s - (self._last_t if self._last_t is not None else key.t_s)
         x_next = t_s + dt - key.t_s
-        if self._frames_since_key >= cfg.history:
+        if self._frames_since_key >= (cfg.direct_history if self._direct else cfg.history):
             return True
         if math.isfinite(self._looming) and abs(math.log1p(max(self._looming * x_next, -0.9))) > min(math.log(cfg.max_baseline_scale), cfg.renew_log_scale):
             return True
@@ -329,21 +344,36 @@ class RobustMethod:
             self._frames_since_key = 0
             self._last_t = t_s
             return LoomingEstimate.invalid(t_s, reason, self.name, slant_rad=slant, tilt_rad=tilt, extras=extras)
-        # 4. log range ratio over the baseline
+        # 3b. the direct refinement of the log scale, where it agrees with the spectrum
+        spectral_log_scale, direct_corr, direct = m.log_scale, math.nan, False
+        if key.direct is not None:
+            s_dir, direct_corr = direct_log_scale(key.direct, gray, fixation_xy, m.log_scale, m.rotation_rad, cfg)
+            if math.isfinite(s_dir) and direct_corr >= cfg.direct_min_corr and abs(s_dir - m.log_scale) <= cfg.direct_max_change:
+                m, direct = replace(m, log_scale=s_dir), True
+        # 4. log range ratio over the baseline; off the principal point, from depths to ranges
         self._strain_rates.append((m.strain_p / x, m.strain_q / x))
         rr = self._log_range_ratio(m, rate, x, slant, tilt)
         tilt = rr.tilt_rad
-        # 5. the temporal model: the newest pair alone, then fitted over the recent pairs
-        L_pair = looming_from_log_scale(rr.ell, x)
-        self._pairs.append((key.t_s, t_s, rr.ell))
+        ell = rr.ell - (self._log_sec(fixation_xy) - self._log_sec(key.xy) if cfg.off_axis_correction else 0.0)
+        log_range = key.log_range + ell
+        # 5. the temporal model: the newest pair alone, then fitted over the recent frames (or pairs)
+        L_pair = looming_from_log_scale(ell, x)
+        self._pairs.append((key.t_s, t_s, ell))
+        self._track.append((t_s, log_range, direct))
         L = L_pair
-        if len(self._pairs) > 1:
+        use_track = cfg.fusion_source == "track" or (cfg.fusion_source == "auto" and all(q[2] for q in self._track))
+        if use_track:
+            if len(self._track) > 2:
+                tr = np.array([q[:2] for q in self._track])
+                L_fit, _, _ = fit_looming_track(tr[:, 0], tr[:, 1], t_s, cfg.fusion_model, cfg.fusion_outlier_sigma, recency=cfg.fusion_recency)
+                if math.isfinite(L_fit):
+                    L = L_fit
+        elif len(self._pairs) > 1:
             L_fit, _, _ = fit_looming(list(self._pairs), t_s, cfg.fusion_model, cfg.fusion_outlier_sigma, recency=cfg.fusion_recency)
             if math.isfinite(L_fit):
                 L = L_fit
         self._looming = L
         self._rotation_rate = m.rotation_rad / x
-        log_range = key.log_range + rr.ell
         log_mean_scale = key.log_mean_scale + m.log_scale
         self._frames_since_key += 1
         # 6. renew the keyframe when due; measure the perspective slant against the old one then
@@ -369,7 +399,7 @@ class RobustMethod:
         self._last_t = t_s
         extras.update({
             "strain_pq": (round(m.strain_p, 5), round(m.strain_q, 5)), "log_scale": round(m.log_scale, 5), "corr": m.corr,
-            "baseline_s": x, "log_range_ratio": rr.ell, "rotation_rad": m.rotation_rad, "range_ratio": math.exp(-log_range),
+            "baseline_s": x, "log_range_ratio": ell, "log_scale_spectral": round(spectral_log_scale, 5), "direct_corr": direct_corr, "fusion": "track" if use_track else "pairs", "rotation_rad": m.rotation_rad, "range_ratio": math.exp(-log_range),
             "looming_pair_per_s": L_pair, "fused_pairs": len(self._pairs), "blur_change": m.blur,
         })
         return LoomingEstimate(

@@ -1,0 +1,263 @@
+"""Direct refinement of the spectral scale: a photometric affine alignment of the keyframe window.
+
+The spectral match (:mod:`looming.robust.match`) needs no correspondence and
+holds when every texel changes, but its log scale carries the noise of a
+power spectrum: on a real car's rear at 64 px (edges more than texture), its
+error at a one-frame baseline was half the true change.  Given the spectral
+estimate as the start, the keyframe's window ``T`` (side ``N``) is aligned
+onto the current frame by an affine warp about the fixation points,
+
+.. math:: I(x_\\text{now} + A\\,(d + t)) \\approx a\\,T(x_\\text{key} + d) + b,
+
+with ``A`` started at ``e^{s_0} R(\\rho_0)`` from the spectral match, the
+gain and offset ``a, b`` solved in closed form, and ``A, t`` by inverse
+compositional Gauss-Newton (Baker and Matthews 2004: the template's Jacobian
+is computed once per keyframe).  Every pixel is weighted by the Hann window
+of the spectrum, times a robust weight of its residual: Huber for the first
+iterations, then Tukey's biweight at ``direct_tukey`` robust standard
+deviations, so that a part of the window that moves otherwise (the road
+beside a car, a background) drops out instead of pulling the fit.  The
+refined log scale is ``s = ln sqrt(det A)`` (the mean log magnification over
+directions, the spectral ``s0``'s meaning).  This is intensity-based, with no
+features and no correspondences; it is used only where it agrees: a final
+Hann-weighted correlation of at least ``direct_min_corr`` and a log scale
+within ``direct_max_change`` of the spectral one, else the spectral value
+stands (dynamic texture, a reflection that moves, a blurred frame).
+
+Windows larger than ``direct_max_px`` are aligned on a pyramid level (each
+level halves the image with ``cv2.pyrDown``), so the cost stays that of a
+window of at most that size.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from .config import RobustConfig
+
+__all__ = ["DirectTemplate", "direct_template", "direct_log_scale"]
+
+_INTERP = cv2.INTER_CUBIC
+#: The blur a camera and its pixels fix in the image (Gaussian sigma, px): a pixel's box alone is 0.29.
+_FIXED_BLUR_PX = 0.5
+#: The least robust scale of the residual (grey, 0..1): a quarter of an 8-bit level.
+_MIN_SIGMA = 1e-3
+
+
+@dataclass(frozen=True)
+class DirectTemplate:
+    """The keyframe's window prepared for alignment (one per keyframe)."""
+
+    t: np.ndarray  # template grey values (g, g), float32, blurred, at the pyramid level
+    w0: np.ndarray  # Hann weights (g*g,)
+    jt: np.ndarray  # the template's Jacobian, transposed (6, g*g): Tx dx, Tx dy, Ty dx, Ty dy, Tx, Ty
+    dx: np.ndarray  # template coordinates (g, g), level pixels, about the window centre
+    dy: np.ndarray
+    level: int  # pyramid level (0: full resolution)
+    delta: tuple[float, float] = (0.0, 0.0)  # the grid's centre from the fixation point (level pixels)
+    edges: np.ndarray | None = None  # the quarter of the pixels with the largest gradient (the residual's scale is read there)
+    info: np.ndarray | None = None  # Hann weight x squared gradient per pixel: where the alignment's information is
+
+
+def _level(window_px: int, cfg: RobustConfig) -> int:
+    lev = 0
+    while window_px / 2 ** lev > cfg.direct_max_px:
+        lev += 1
+    return lev
+
+
+def _blurred_crop(gray: np.ndarray, cx: float, cy: float, half_px: int, level: int, sigma: float) -> tuple[np.ndarray, float, float] | None:
+    """The square crop of ``gray`` about ``(cx, cy)`` (clipped to the image), reduced to ``level``
+    and blurred; with the position of ``(cx, cy)`` in it (level pixels).  None when nothing is left."""
+    k = 2 ** level
+    half = int(math.ceil(half_px / k)) * k
+    h, w = gray.shape[:2]
+    x0, y0 = max(0, int(math.floor(cx)) - half), max(0, int(math.floor(cy)) - half)
+    x1, y1 = min(w, int(math.floor(cx)) + half), min(h, int(math.floor(cy)) + half)
+    # whole pixels of the coarsest level
+    x1, y1 = x0 + (x1 - x0) // k * k, y0 + (y1 - y0) // k * k
+    if x1 - x0 < 4 * k or y1 - y0 < 4 * k:
+        return None
+    c = np.asarray(gray[y0:y1, x0:x1], dtype=np.float32)
+    for _ in range(level):
+        c = cv2.pyrDown(c)
+    if sigma > 0:
+        c = cv2.GaussianBlur(c, (0, 0), sigma)
+    # pyrDown maps pixel centre i of the finer level to (i + 0.5) / 2 - 0.5 of the coarser
+    return c, (cx - x0 + 0.5) / k - 0.5, (cy - y0 + 0.5) / k - 0.5
+
+
+def direct_template(gray: np.ndarray, xy: tuple[float, float], window_px: int, cfg: RobustConfig) -> DirectTemplate | None:
+    """The keyframe's window at ``xy`` for :func:`direct_log_scale` (None: too near the border)."""
+    level = _level(window_px, cfg)
+    g = max(8, int(round(window_px / 2 ** level)))
+    sig = cfg.direct_blur_px
+    crop = _blurred_crop(gray, float(xy[0]), float(xy[1]), window_px // 2 + 2 ** level * (int(3 * sig) + 3), level, sig)
+    if crop is None:
+        return None
+    c, px, py = crop
+    d1 = np.arange(g, dtype=np.float32) - (g - 1) / 2.0
+    dx, dy = np.meshgrid(d1, d1)
+    # the template is the crop's own pixels (no interpolation: it would smooth the template by an
+    # amount that depends on the sub-pixel phase, and bias the scale); the grid's centre lies at
+    # offset delta from the fixation point
+    i0x, i0y = int(round(px - (g - 1) / 2.0)), int(round(py - (g - 1) / 2.0))
+    if i0x < 0 or i0y < 0 or i0x + g > c.shape[1] or i0y + g > c.shape[0]:
+        return None
+    delta = (i0x + (g - 1) / 2.0 - px, i0y + (g - 1) / 2.0 - py)
+    t = np.ascontiguousarray(c[i0y : i0y + g, i0x : i0x + g])
+    ty, tx = np.gradient(t)
+    hw = np.hanning(g + 2)[1:-1].astype(np.float32)
+    w0 = np.outer(hw, hw).ravel()
+    tx, ty, fx, fy = tx.ravel(), ty.ravel(), dx.ravel(), dy.ravel()
+    jt = np.stack([tx * fx, tx * fy, ty * fx, ty * fy, tx, ty], axis=0)
+    gm = tx * tx + ty * ty
+    edges = np.argsort(gm, kind="stable")[gm.size // 2 :]  # by rank: a flat texture's median gradient is 0
+    return DirectTemplate(t, w0, jt, dx, dy, level, delta, edges, (w0 * gm).astype(np.float32))
+
+
+def _warp(img: np.ndarray, px: float, py: float, A: tuple[float, float, float, float], t: tuple[float, float], g: int) -> np.ndarray | None:
+    """The image sampled at ``(px, py) + A (d + t)`` over the template's ``g x g`` grid, flattened
+    (None: the grid's corners leave the crop)."""
+    a11, a12, a21, a22 = A
+    h = (g - 1) / 2.0
+    # grid index i -> d = i - h: source = A i + (p + A (t - h))
+    bx = px + a11 * (t[0] - h) + a12 * (t[1] - h)
+    by = py + a21 * (t[0] - h) + a22 * (t[1] - h)
+    e = g - 1.0
+    xs = (bx, bx + a11 * e, bx + a12 * e, bx + (a11 + a12) * e)
+    ys = (by, by + a21 * e, by + a22 * e, by + (a21 + a22) * e)
+    if min(xs) < 0.0 or min(ys) < 0.0 or max(xs) > img.shape[1] - 1.0 or max(ys) > img.shape[0] - 1.0:
+        return None
+    m = np.array([[a11, a12, bx], [a21, a22, by]])
+    return cv2.warpAffine(img, m, (g, g), flags=_INTERP | cv2.WARP_INVERSE_MAP).ravel()
+
+
+def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[float, float, float, float],
+           w_start: np.ndarray, cfg: RobustConfig) -> tuple[tuple[float, float, float, float], tuple[float, float], np.ndarray, np.ndarray, float] | None:
+    """Inverse compositional Gauss-Newton from ``A``: the warp ``(A, t)``, the warped image, the
+    last robust weights and the standard error of the log scale; ``w_start`` weights the Huber
+    iterations."""
+    T = tpl.t.ravel()
+    w0, jt = tpl.w0, tpl.jt
+    g = tpl.t.shape[0]
+    edges = tpl.edges
+    n_half = edges.size // 2
+    a11, a12, a21, a22 = A
+    tx, ty = tpl.delta
+    rw = np.ones_like(w0)
+    for it in range(cfg.direct_iterations):
+        iw = _warp(img, px, py, (a11, a12, a21, a22), (tx, ty), g)
+        if iw is None:
+            return None
+        base = w_start if it < cfg.direct_huber_iterations else w0
+        wr = base if it == 0 else base * rw
+        sw = float(wr.sum())
+        mi, mt = float(wr @ iw) / sw, float(wr @ T) / sw
+        di = iw - mi
+        var = float(wr @ (di * di))
+        if not var > 1e-12:
+            return None
+        a = float(wr @ (di * (T - mt))) / var
+        e = (a * di + mt) - T  # the warped image, photometrically matched, minus the template
+        ae = np.abs(e)
+        # the residual's scale where the template has gradient: flat parts fit whatever the warp
+        sigma = max(1.4826 * float(np.partition(ae[edges], n_half)[n_half]), _MIN_SIGMA)
+        if it < cfg.direct_huber_iterations:  # Huber first, from the spectral start
+            rw = np.minimum(1.0, (1.5 * sigma) / np.maximum(ae, 1e-12))
+        else:  # then Tukey's biweight: what moves otherwise drops out
+            q = np.minimum(ae * (1.0 / (cfg.direct_tukey * sigma)), 1.0)
+            q *= q
+            rw = (1.0 - q) ** 2
+        w = base * rw
+        jw = jt * w
+        hess = (jw @ jt.T).astype(np.float64) + 1e-9 * np.eye(6)
+        try:
+            dp = np.linalg.solve(hess, (jw @ e).astype(np.float64))
+        except np.linalg.LinAlgError:
+            return None
+        res_var = float(w @ (e * e)) / max(float(w.sum()), 1e-12)
+        # inverse composition: W <- W o (I + B, tau)^-1
+        b11, b12, b21, b22, t1, t2 = dp.tolist()
+        i11, i12, i21, i22 = 1.0 + b11, b12, b21, 1.0 + b22
+        det = i11 * i22 - i12 * i21
+        if not det > 0.1:
+            return None
+        n11, n12, n21, n22 = i22 / det, -i12 / det, -i21 / det, i11 / det  # (I + B)^-1
+        tx, ty = n11 * (tx - t1) + n12 * (ty - t2), n21 * (tx - t1) + n22 * (ty - t2)
+        a11, a12, a21, a22 = a11 * n11 + a12 * n21, a11 * n12 + a12 * n22, a21 * n11 + a22 * n21, a21 * n12 + a22 * n22
+        if max(abs(b11), abs(b12), abs(b21), abs(b22)) < cfg.direct_tolerance and abs(t1) + abs(t2) < 10 * cfg.direct_tolerance:
+            break
+    iw = _warp(img, px, py, (a11, a12, a21, a22), (tx, ty), g)
+    if iw is None:
+        return None
+    # the standard error of s = ln sqrt(det A): ds = -tr(B) / 2, cov(B, tau) = res_var H^-1
+    try:
+        cov = np.linalg.inv(hess) * res_var
+    except np.linalg.LinAlgError:
+        return None
+    se = 0.5 * math.sqrt(max(float(cov[0, 0] + cov[3, 3] + 2.0 * cov[0, 3]), 0.0))
+    return (a11, a12, a21, a22), (tx, ty), iw, rw, se
+
+
+def direct_log_scale(
+    tpl: DirectTemplate, gray: np.ndarray, xy: tuple[float, float], log_scale: float, rotation_rad: float, cfg: RobustConfig
+) -> tuple[float, float]:
+    """``(s, corr)``: the log magnification from the template to ``gray`` at ``xy``, refined from
+    the spectral ``log_scale`` and ``rotation_rad``, and the final Hann-weighted correlation
+    (NaNs when the warped window leaves the image, the fit degenerates, or the fit follows
+    something other than the surface at the fixation point).
+
+    The fit must hold at the fixation point: at least half the (Hann-weighted) pixels within
+    ``0.15 N`` of the window's centre must keep weight.  If the first fit follows something
+    else (a background that fills most of a small target's window), it is started again with
+    weights concentrated on the centre (a Gaussian of ``0.15 N``) for its Huber iterations.
+    """
+    g = tpl.t.shape[0]
+    k = 2 ** tpl.level
+    m0 = math.exp(log_scale)
+    # The same blur on the surface in both windows: the frame, magnified by m, gets m times the
+    # template's blur, less the blur the camera and the pixels fix in the image (a blur equal in
+    # both frames' pixels would read as a smaller magnification: features of size r grow as
+    # sqrt(r^2 + sigma^2), not as r).
+    fixed2 = _FIXED_BLUR_PX**2 + cfg.blur_sigma_px**2
+    sig_now = math.sqrt(max(m0 * m0 * (cfg.direct_blur_px**2 + fixed2) - fixed2, 0.0))
+    half = int(math.ceil(0.55 * m0 * g * k * (abs(math.cos(rotation_rad)) + abs(math.sin(rotation_rad))))) + k * (int(3 * sig_now) + 4)
+    crop = _blurred_crop(gray, float(xy[0]), float(xy[1]), half, tpl.level, sig_now)
+    if crop is None:
+        return math.nan, math.nan
+    img, px, py = crop
+    c, s = math.cos(rotation_rad), math.sin(rotation_rad)
+    A0 = (m0 * c, -m0 * s, m0 * s, m0 * c)
+    r2 = (tpl.dx * tpl.dx + tpl.dy * tpl.dy).ravel()
+    sig_c = 0.15 * g
+    centre = r2 <= sig_c * sig_c
+    wc = tpl.w0[centre]
+    fit = None
+    for w_start in (tpl.w0, tpl.w0 * np.exp(-0.5 * r2 / (sig_c * sig_c)).astype(np.float32)):
+        fit = _align(tpl, img, px, py, A0, w_start, cfg)
+        if fit is None:
+            return math.nan, math.nan
+        if float(wc @ fit[3][centre]) >= 0.5 * float(wc.sum()):
+            break
+    else:
+        return math.nan, math.nan
+    (a11, a12, a21, a22), _, iw, _, se = fit
+    if not se <= cfg.direct_max_se:  # too little structure to pin the scale (a few dots, one straight edge)
+        return math.nan, math.nan
+    if float(tpl.info @ fit[3]) < cfg.direct_min_kept * float(tpl.info.sum()):
+        return math.nan, math.nan  # the robust weights dropped most of the structure: nothing agrees
+    det_a = a11 * a22 - a12 * a21
+    if not det_a > 0:
+        return math.nan, math.nan
+    T, w0 = tpl.t.ravel(), tpl.w0
+    sw = float(w0.sum())
+    mi, mt = float(w0 @ iw) / sw, float(w0 @ T) / sw
+    di, dt = iw - mi, T - mt
+    den = math.sqrt(float(w0 @ (di * di)) * float(w0 @ (dt * dt)))
+    corr = float(w0 @ (di * dt)) / den if den > 0 else math.nan
+    return 0.5 * math.log(det_a), corr
