@@ -19,7 +19,7 @@ def evaluate(
     sequences: list[Path] = typer.Argument(..., help="sequence folders (frames/ and truth.json, the format of ../shared/data/real/README.md)"),
     methods: str = typer.Option(DEFAULT_METHOD, "--methods", "--method", help="comma-separated methods, each with options as name:key=value"),
     window_px: int = typer.Option(64, "--window-px", help="side of the measuring window in pixels"),
-    mode: str = typer.Option("given", "--mode", help="given (the true track), tracked (the full video path from the first frame) or both"),
+    mode: str = typer.Option("given", "--mode", help="given (the true track), tracked (the full video path from the first frame, no re-fixation) or both"),
     as_json: bool = typer.Option(False, "--json", help="print the result as JSON"),
     out: Optional[Path] = typer.Option(None, "--out", help="write evaluate.json, evaluate.md and the plots (one per point, a summary) into this folder"),
     max_frames: Optional[int] = typer.Option(None, "--max-frames", help="use only the first N frames of each sequence"),

@@ -226,6 +226,8 @@ def fit_looming_track(
     t, y = t[ok], y[ok]
     if t.size < 2 or float(t.max() - t.min()) <= 0:
         return math.nan, math.nan, np.zeros(t.size)
+    if model != "constant_acceleration" or t.size < 4:
+        return _fit_track_line(t.tolist(), y.tolist(), t_now_s, outlier_sigma, iterations, noise_floor, recency)
     tau = t - t_now_s
     # start: the line through the track
     tc = tau - tau.mean()
@@ -237,8 +239,9 @@ def fit_looming_track(
     span = float(max(-tau.min(), 1e-9))
     prior_w = noise_floor * span**2
     w = w_recent
+    tau2 = tau * tau
     for _ in range(max(1, iterations)):
-        D = 1.0 - L * tau + beta * tau**2
+        D = 1.0 - L * tau + beta * tau2
         if (D <= 0).any():
             return math.nan, math.nan, w
         f = -np.log(D)
@@ -247,17 +250,68 @@ def fit_looming_track(
         abs_r = np.abs(r)
         sc = max(1.4826 * _median(abs_r), noise_floor)
         w = w_recent / np.maximum(1.0, abs_r / (outlier_sigma * sc))
-        sw = np.sqrt(w)
-        cols = [np.ones_like(tau), tau / D] + ([-(tau**2) / D] if quad else [])
-        J = np.stack(cols, axis=1) * sw[:, None]
-        b = r * sw
+        # weighted Gauss-Newton on (c, L[, beta]): the normal equations, written out
+        jl = tau / D
+        sw0, swl, sr = float(w.sum()), float(w @ jl), float(w @ r)
+        sll, slr = float(w @ (jl * jl)), float(w @ (jl * r))
         if quad:
-            J = np.vstack([J, [0.0, 0.0, prior_w]])
-            b = np.concatenate([b, [-prior_w * beta]])
-        d, *_ = np.linalg.lstsq(J, b, rcond=None)
-        L += float(d[1])
-        if quad:
+            jb = -tau2 / D
+            swb, slb, sbb, sbr = float(w @ jb), float(w @ (jl * jb)), float(w @ (jb * jb)), float(w @ (jb * r))
+            h = np.array([[sw0, swl, swb], [swl, sll, slb], [swb, slb, sbb + prior_w * prior_w]])
+            try:
+                d = np.linalg.solve(h, np.array([sr, slr, sbr - prior_w * prior_w * beta]))
+            except np.linalg.LinAlgError:
+                return math.nan, math.nan, w
+            L += float(d[1])
             beta += float(d[2])
+        else:
+            det = sw0 * sll - swl * swl
+            if not det > 0:
+                return math.nan, math.nan, w
+            L += (sw0 * slr - swl * sr) / det
         if not math.isfinite(L):
             return math.nan, math.nan, w
     return L, beta, w
+
+
+def _fit_track_line(t: list[float], y: list[float], t_now_s: float, outlier_sigma: float, iterations: int,
+                    noise_floor: float, recency: float) -> tuple[float, float, np.ndarray]:
+    """:func:`fit_looming_track` at constant speed, in plain floats (a track is a few frames:
+    NumPy's per-call overhead would be most of the cost)."""
+    n = len(t)
+    tau = [ti - t_now_s for ti in t]
+    order = sorted(range(n), key=lambda i: -t[i])  # rank 0: the newest
+    w_recent = [1.0] * n
+    if recency < 1.0:
+        for k, i in enumerate(order):
+            w_recent[i] = recency**k
+    tm = sum(tau) / n
+    ym = sum(y) / n
+    L = sum((a - tm) * (b - ym) for a, b in zip(tau, y)) / sum((a - tm) ** 2 for a in tau)
+    w = list(w_recent)
+    for _ in range(max(1, iterations)):
+        D = [1.0 - L * a for a in tau]
+        if min(D) <= 0:
+            return math.nan, math.nan, np.array(w)
+        f = [-math.log(d) for d in D]
+        sw0 = sum(w)
+        c = sum(wi * (yi - fi) for wi, yi, fi in zip(w, y, f)) / sw0
+        r = [yi - (c + fi) for yi, fi in zip(y, f)]
+        abs_r = [abs(v) for v in r]
+        v = sorted(abs_r)
+        med = v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2.0
+        sc = max(1.4826 * med, noise_floor)
+        w = [wr / max(1.0, ar / (outlier_sigma * sc)) for wr, ar in zip(w_recent, abs_r)]
+        jl = [a / d for a, d in zip(tau, D)]
+        sw0 = sum(w)
+        swl = sum(wi * j for wi, j in zip(w, jl))
+        sr = sum(wi * ri for wi, ri in zip(w, r))
+        sll = sum(wi * j * j for wi, j in zip(w, jl))
+        slr = sum(wi * j * ri for wi, j, ri in zip(w, jl, r))
+        det = sw0 * sll - swl * swl
+        if not det > 0:
+            return math.nan, math.nan, np.array(w)
+        L += (sw0 * slr - swl * sr) / det
+        if not math.isfinite(L):
+            return math.nan, math.nan, np.array(w)
+    return L, 0.0, np.array(w)

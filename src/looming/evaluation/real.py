@@ -16,7 +16,9 @@ Two modes (:data:`MODES`):
     window is cut there in the original frame): the method alone is scored;
 ``tracked``
     the full video path, :class:`looming.video.VideoLoomingEstimator`
-    (tracking and virtual fixation), started at the point's first-frame position.
+    (tracking and virtual fixation), started at the point's first-frame
+    position, without re-fixation (a new point would be another surface than
+    the labelled one: once the tracker gives the point up, its frames are invalid).
 
 Scores per (sequence, method, point, mode), :func:`score_series`:
 ``median_rel_err`` over the frames whose true looming is at least

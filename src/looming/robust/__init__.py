@@ -118,6 +118,18 @@ about 2.5 % per frame at 400 mm in 20 mm steps).  If the speed changes, the
 estimate is the mean closing speed over the baseline divided by the newest
 range: a delay of ``history / 2`` = 2 frames in the speed.
 (:func:`looming_from_log_range_ratios` takes several baselines at once.)
+The method renews its keyframe after ``history`` frames and fits the looming
+to the last ``fusion_pairs`` matches (:func:`looming.core.kinematics.fit_looming`).
+
+Small windows on real objects
+-----------------------------
+Below ``direct_below_px`` (128 px) the spectral log scale is refined by a
+photometric affine alignment of the keyframe's window onto the frame
+(:mod:`looming.robust.direct`: grey values, no features), used only where it
+agrees; the temporal fit then runs over the chained log range of the last
+frames with a free offset (:func:`looming.core.kinematics.fit_looming_track`),
+and a window off the principal point has its depth ratio turned into a range
+ratio, ``ell = s0 - ln(sec theta_now / sec theta_key)``.
 
 References
 ----------
@@ -133,6 +145,7 @@ References
 
 
 from .config import RobustConfig
+from .direct import DirectTemplate, direct_log_scale, direct_template
 from .match import SpectralMatch, match_spectra
 from .method import RobustMethod
 from .scale import relative_scale
@@ -149,4 +162,7 @@ __all__ = [
     "match_spectra",
     "relative_scale",
     "RobustMethod",
+    "DirectTemplate",
+    "direct_template",
+    "direct_log_scale",
 ]

@@ -206,6 +206,10 @@ class RobustConfig:
         ... and its robust weights keep at least this share of the window's
         structure (Hann weight times squared gradient): a fit that drops most of
         it (a few dots the weights reject) says nothing.
+    direct_max_pixels : int
+        The alignment uses at most this many pixels of the window, those with the
+        most information (Hann weight times squared gradient): above 64 px the
+        cost then stays about that of a 64 px window.
     direct_tolerance : float
         The alignment stops when no affine entry changes by more than this.
     direct_huber_iterations : int
@@ -284,6 +288,7 @@ class RobustConfig:
     direct_max_change: float = 0.1
     direct_max_se: float = 1.0
     direct_min_kept: float = 0.3
+    direct_max_pixels: int = 4096
     direct_huber_iterations: int = 2
     off_axis_correction: bool = True
     fusion_source: str = "auto"
@@ -297,7 +302,7 @@ class RobustConfig:
             "min_motion_slant_change_rad": (0.0, 1.5), "fusion_recency": (0.0, 1.0), "renew_below_corr": (-1.0, 1.0), "renew_log_scale": (1e-4, 100.0),
             "blur_cut": (0.0, 1e3), "spectral_outlier_sigma": (0.0, 100.0),
             "direct_max_px": (8, 100000), "direct_iterations": (1, 100), "direct_blur_px": (0.0, 20.0), "direct_tukey": (1.0, 100.0),
-            "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "fusion_frames": (2, 100), "direct_max_se": (0.0, 1e6), "direct_min_kept": (0.0, 1.0),
+            "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "fusion_frames": (2, 100), "direct_max_se": (0.0, 1e6), "direct_min_kept": (0.0, 1.0), "direct_max_pixels": (64, 10**7),
             "direct_below_px": (0, 100000), "direct_history": (1, 1000), "direct_tolerance": (1e-9, 1.0), "direct_huber_iterations": (0, 100),
         })
         if self.fusion_source not in ("auto", "track", "pairs"):

@@ -55,12 +55,14 @@ class DirectTemplate:
     t: np.ndarray  # template grey values (g, g), float32, blurred, at the pyramid level
     w0: np.ndarray  # Hann weights (g*g,)
     jt: np.ndarray  # the template's Jacobian, transposed (6, g*g): Tx dx, Tx dy, Ty dx, Ty dy, Tx, Ty
-    dx: np.ndarray  # template coordinates (g, g), level pixels, about the window centre
+    dx: np.ndarray  # template coordinates of the pixels used, level pixels, about the window centre
     dy: np.ndarray
     level: int  # pyramid level (0: full resolution)
     delta: tuple[float, float] = (0.0, 0.0)  # the grid's centre from the fixation point (level pixels)
     edges: np.ndarray | None = None  # the quarter of the pixels with the largest gradient (the residual's scale is read there)
     info: np.ndarray | None = None  # Hann weight x squared gradient per pixel: where the alignment's information is
+    tv: np.ndarray | None = None  # the template's values at the pixels used
+    sel: np.ndarray | None = None  # the pixels used, as flat indices of the g x g grid (None: all)
 
 
 def _level(window_px: int, cfg: RobustConfig) -> int:
@@ -114,13 +116,21 @@ def direct_template(gray: np.ndarray, xy: tuple[float, float], window_px: int, c
     hw = np.hanning(g + 2)[1:-1].astype(np.float32)
     w0 = np.outer(hw, hw).ravel()
     tx, ty, fx, fy = tx.ravel(), ty.ravel(), dx.ravel(), dy.ravel()
-    jt = np.stack([tx * fx, tx * fy, ty * fx, ty * fy, tx, ty], axis=0)
     gm = tx * tx + ty * ty
+    sel = None
+    if gm.size > cfg.direct_max_pixels:
+        # the pixels that carry the alignment's information (Hann weight x squared gradient), at most
+        # direct_max_pixels of them: the cost stays that of a 64 px window
+        sel = np.sort(np.argsort(w0 * gm, kind="stable")[gm.size - cfg.direct_max_pixels :])
+        tx, ty, fx, fy, gm, w0 = tx[sel], ty[sel], fx[sel], fy[sel], gm[sel], w0[sel]
+    tv = t.ravel() if sel is None else t.ravel()[sel]
+    jt = np.stack([tx * fx, tx * fy, ty * fx, ty * fy, tx, ty], axis=0)
     edges = np.argsort(gm, kind="stable")[gm.size // 2 :]  # by rank: a flat texture's median gradient is 0
-    return DirectTemplate(t, w0, jt, dx, dy, level, delta, edges, (w0 * gm).astype(np.float32))
+    return DirectTemplate(t, w0, jt, fx, fy, level, delta, edges, (w0 * gm).astype(np.float32), tv, sel)
 
 
-def _warp(img: np.ndarray, px: float, py: float, A: tuple[float, float, float, float], t: tuple[float, float], g: int) -> np.ndarray | None:
+def _warp(img: np.ndarray, px: float, py: float, A: tuple[float, float, float, float], t: tuple[float, float], g: int,
+          sel: np.ndarray | None = None) -> np.ndarray | None:
     """The image sampled at ``(px, py) + A (d + t)`` over the template's ``g x g`` grid, flattened
     (None: the grid's corners leave the crop)."""
     a11, a12, a21, a22 = A
@@ -134,7 +144,8 @@ def _warp(img: np.ndarray, px: float, py: float, A: tuple[float, float, float, f
     if min(xs) < 0.0 or min(ys) < 0.0 or max(xs) > img.shape[1] - 1.0 or max(ys) > img.shape[0] - 1.0:
         return None
     m = np.array([[a11, a12, bx], [a21, a22, by]])
-    return cv2.warpAffine(img, m, (g, g), flags=_INTERP | cv2.WARP_INVERSE_MAP).ravel()
+    out = cv2.warpAffine(img, m, (g, g), flags=_INTERP | cv2.WARP_INVERSE_MAP).ravel()
+    return out if sel is None else out[sel]
 
 
 def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[float, float, float, float],
@@ -142,7 +153,7 @@ def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[
     """Inverse compositional Gauss-Newton from ``A``: the warp ``(A, t)``, the warped image, the
     last robust weights and the standard error of the log scale; ``w_start`` weights the Huber
     iterations."""
-    T = tpl.t.ravel()
+    T = tpl.tv
     w0, jt = tpl.w0, tpl.jt
     g = tpl.t.shape[0]
     edges = tpl.edges
@@ -151,7 +162,7 @@ def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[
     tx, ty = tpl.delta
     rw = np.ones_like(w0)
     for it in range(cfg.direct_iterations):
-        iw = _warp(img, px, py, (a11, a12, a21, a22), (tx, ty), g)
+        iw = _warp(img, px, py, (a11, a12, a21, a22), (tx, ty), g, tpl.sel)
         if iw is None:
             return None
         base = w_start if it < cfg.direct_huber_iterations else w0
@@ -192,7 +203,7 @@ def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[
         a11, a12, a21, a22 = a11 * n11 + a12 * n21, a11 * n12 + a12 * n22, a21 * n11 + a22 * n21, a21 * n12 + a22 * n22
         if max(abs(b11), abs(b12), abs(b21), abs(b22)) < cfg.direct_tolerance and abs(t1) + abs(t2) < 10 * cfg.direct_tolerance:
             break
-    iw = _warp(img, px, py, (a11, a12, a21, a22), (tx, ty), g)
+    iw = _warp(img, px, py, (a11, a12, a21, a22), (tx, ty), g, tpl.sel)
     if iw is None:
         return None
     # the standard error of s = ln sqrt(det A): ds = -tr(B) / 2, cov(B, tau) = res_var H^-1
@@ -233,7 +244,7 @@ def direct_log_scale(
     img, px, py = crop
     c, s = math.cos(rotation_rad), math.sin(rotation_rad)
     A0 = (m0 * c, -m0 * s, m0 * s, m0 * c)
-    r2 = (tpl.dx * tpl.dx + tpl.dy * tpl.dy).ravel()
+    r2 = tpl.dx * tpl.dx + tpl.dy * tpl.dy
     sig_c = 0.15 * g
     centre = r2 <= sig_c * sig_c
     wc = tpl.w0[centre]
@@ -254,7 +265,7 @@ def direct_log_scale(
     det_a = a11 * a22 - a12 * a21
     if not det_a > 0:
         return math.nan, math.nan
-    T, w0 = tpl.t.ravel(), tpl.w0
+    T, w0 = tpl.tv, tpl.w0
     sw = float(w0.sum())
     mi, mt = float(w0 @ iw) / sw, float(w0 @ T) / sw
     di, dt = iw - mi, T - mt
