@@ -24,9 +24,18 @@ Hann-weighted correlation of at least ``direct_min_corr`` and a log scale
 within ``direct_max_change`` of the spectral one, else the spectral value
 stands (dynamic texture, a reflection that moves, a blurred frame).
 
-Windows larger than ``direct_max_px`` are aligned on a pyramid level (each
-level halves the image with ``cv2.pyrDown``), so the cost stays that of a
-window of at most that size.
+The template is the keyframe's own pixels (no interpolation, whose smoothing
+would depend on the sub-pixel phase); the frame is sampled by cubic
+interpolation and blurred by ``m`` times the template's blur (the same blur
+on the surface in both).  At most ``direct_max_pixels`` pixels are used, those
+with the most information (Hann weight times squared gradient), and windows
+larger than ``direct_max_px`` are aligned on a pyramid level (each level
+halves the image with ``cv2.pyrDown``).
+
+References
+----------
+S. Baker and I. Matthews, "Lucas-Kanade 20 years on: a unifying framework",
+IJCV 56(3), 2004 (the inverse compositional algorithm).
 """
 
 from __future__ import annotations
