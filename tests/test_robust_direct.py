@@ -114,29 +114,57 @@ def test_track_fit_needs_two_frames():
         fit_looming_track([0.0, 0.1], [0.0], 0.1)
 
 
-def _off_axis_run(correction: bool) -> tuple[float, float]:
+def _off_axis_run(correction: bool) -> float:
     """A camera approaching a fronto-parallel plane along a heading 12 degrees off the fixated
-    point: the point drifts from the principal point to 150 px off axis, the window is cut there
-    (no virtual rotation).  Median relative error against the Euclidean range's looming, and
-    the median of the depth's looming over it (what an uncorrected magnification reads)."""
+    point: the point drifts from the principal point to about 60 px off axis, the window is cut
+    there (no virtual rotation).  Median relative error against the Euclidean range's looming."""
     sc = FreeCameraScene("gravel", heading_deg=12.0, drift_dir_deg=20.0, start_mm=1000.0, end_mm=700.0, step_mm=20.0,
                          camera=Camera(640, 480, 700.0), supersample=2)
     est = LoomingEstimator(sc.camera, 64, method="robust", off_axis_correction=correction)
-    errs, ratio = [], []
+    errs = []
     for f in sc.frames():
         e = est.update(f.image, f.t_s, fixation_xy=f.point_xy)
         if e.valid and f.index >= 3:
             errs.append(abs(e.looming_per_s - f.looming_true_per_s) / f.looming_true_per_s)
-            x, y = f.point_xy[0] - sc.camera.cx, f.point_xy[1] - sc.camera.cy
-            ratio.append(1.0 + (x * x + y * y) / sc.camera.focal_px**2)
-    return float(np.median(errs)), float(np.median(ratio))
+    return float(np.median(errs))
 
 
 def test_off_axis_window_reads_the_range_not_the_depth():
-    err_on, _ = _off_axis_run(True)
-    err_off, _ = _off_axis_run(False)
+    err_on = _off_axis_run(True)
+    err_off = _off_axis_run(False)
     assert err_on < 0.01, err_on
     assert err_off > 2 * err_on, (err_off, err_on)
+
+
+def test_the_track_fit_runs_where_every_link_is_direct_and_the_pairs_elsewhere():
+    from looming.synthetic.scenes import ApproachScene
+
+    sc = ApproachScene("gravel", window_px=64, end_mm=860.0, supersample=2)
+    frames = list(sc.frames())
+    for options, expected in (({}, "track"), ({"direct_refine": False}, "pairs"), ({"fusion_source": "pairs"}, "pairs")):
+        est = LoomingEstimator(sc.camera, 64, method="robust", **options)
+        fusion = [est.update(f.image, f.t_s, slant_rate_rad_s=0.0).extras.get("fusion") for f in frames]
+        assert fusion[0] is None and set(fusion[1:]) == {expected}, (options, fusion)
+
+
+def test_a_large_template_keeps_the_pixels_with_the_most_information():
+    a = _texture_image("gravel")
+    tpl = direct_template(a, (160.0, 160.0), 96, CFG)
+    assert tpl.t.shape == (96, 96) and tpl.sel is not None and tpl.tv.size == CFG.direct_max_pixels
+    assert np.all(np.diff(tpl.sel) > 0) and tpl.jt.shape == (6, CFG.direct_max_pixels)
+    assert direct_template(a, (160.0, 160.0), 64, CFG).sel is None  # 4,096 pixels: all of them
+    b = _magnified(a, 1.03, (160.0, 160.0))
+    s, corr = direct_log_scale(tpl, b, (160.0, 160.0), math.log(1.03) - 0.005, 0.0, CFG)
+    assert abs(s - math.log(1.03)) < 5e-4 and corr > 0.95
+
+
+def test_direct_functions_refuse_non_finite_input():
+    a = _texture_image("gravel")
+    assert direct_template(a, (math.nan, 160.0), 64, CFG) is None
+    tpl = direct_template(a, (160.0, 160.0), 64, CFG)
+    for args in (((160.0, math.nan), 0.0, 0.0), ((160.0, 160.0), math.nan, 0.0), ((160.0, 160.0), 800.0, 0.0), ((160.0, 160.0), 0.0, math.inf)):
+        s, corr = direct_log_scale(tpl, a, *args, CFG)
+        assert math.isnan(s) and math.isnan(corr), args
 
 
 def test_direct_refinement_and_track_are_used_below_direct_below_px_only():

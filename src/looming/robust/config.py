@@ -177,8 +177,8 @@ class RobustConfig:
         hold enough texture for the spectrum alone, and the alignment's cost
         grows with the window's area).
     direct_history : int
-        With the direct refinement on, the keyframe is renewed when it is this
-        many frames old (instead of ``history``): the alignment's error grows
+        For windows below ``direct_below_px`` (the direct refinement on), the
+        keyframe is renewed when it is this many frames old (instead of ``history``): the alignment's error grows
         with the baseline (on KITTI's car, 0.0016 in log scale at one frame,
         0.0022 at eight), and the track's fit gains nothing from older keyframes.
     direct_refine : bool
@@ -232,7 +232,7 @@ class RobustConfig:
         ``"auto"``: the track when each of its frames was matched by the direct
         refinement (every link of the chain precise), else the pairs.
     fusion_frames : int
-        Frames in the ``"track"`` fit (the newest included; 2 is the last step alone).
+        Frames in the ``"track"`` fit (the newest included; 2 is the newest step alone).
     """
 
     min_wavelength_px: float = 4.0
@@ -303,8 +303,16 @@ class RobustConfig:
             "blur_cut": (0.0, 1e3), "spectral_outlier_sigma": (0.0, 100.0),
             "direct_max_px": (8, 100000), "direct_iterations": (1, 100), "direct_blur_px": (0.0, 20.0), "direct_tukey": (1.0, 100.0),
             "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "fusion_frames": (2, 100), "direct_max_se": (0.0, 1e6), "direct_min_kept": (0.0, 1.0), "direct_max_pixels": (64, 10**7),
-            "direct_below_px": (0, 100000), "direct_history": (1, 1000), "direct_tolerance": (1e-9, 1.0), "direct_huber_iterations": (0, 100),
+            "direct_below_px": (0, 100000), "direct_history": (1, 1000), "direct_huber_iterations": (0, 100),
         })
+        for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise LoomingError(f"{name} must be True or False, got {getattr(self, name)!r}")
+        tol = self.direct_tolerance
+        if isinstance(tol, (bool, np.bool_)) or not isinstance(tol, (int, float, np.number)) or not (0.0 < float(tol) <= 1.0):
+            raise LoomingError(f"direct_tolerance must be a number in (0, 1], got {tol!r}")
+        if self.direct_huber_iterations > self.direct_iterations:
+            raise LoomingError(f"direct_huber_iterations must be <= direct_iterations ({self.direct_iterations}), got {self.direct_huber_iterations!r}")
         if self.fusion_source not in ("auto", "track", "pairs"):
             raise LoomingError(f"fusion_source must be 'auto', 'track' or 'pairs', got {self.fusion_source!r}")
         if not (np.isfinite(self.min_wavelength_px) and self.min_wavelength_px >= 2.0):
@@ -313,7 +321,8 @@ class RobustConfig:
             raise LoomingError(f"blurred_min_wavelength_frac must be in [0, max_wavelength_frac), got {self.blurred_min_wavelength_frac!r}")
         if not (0.0 < self.max_wavelength_frac <= 0.5):
             raise LoomingError(f"max_wavelength_frac must be in (0, 0.5], got {self.max_wavelength_frac!r}")
-        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("history", 1), ("iterations", 1), ("slant_frames", 1), ("perspective_slant_every", 0), ("slant_rate_frames", 2), ("fusion_pairs", 1), ("direct_max_px", 8), ("direct_iterations", 1), ("fusion_frames", 2)):
+        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("history", 1), ("iterations", 1), ("slant_frames", 1), ("perspective_slant_every", 0), ("slant_rate_frames", 2), ("fusion_pairs", 1), ("direct_max_px", 8), ("direct_iterations", 1), ("fusion_frames", 2),
+                         ("direct_below_px", 0), ("direct_history", 1), ("direct_max_pixels", 64), ("direct_huber_iterations", 0)):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < lo:
                 raise LoomingError(f"{name} must be an integer >= {lo}, got {v!r}")

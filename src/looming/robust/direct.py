@@ -103,7 +103,10 @@ def _blurred_crop(gray: np.ndarray, cx: float, cy: float, half_px: int, level: i
 
 
 def direct_template(gray: np.ndarray, xy: tuple[float, float], window_px: int, cfg: RobustConfig) -> DirectTemplate | None:
-    """The keyframe's window at ``xy`` for :func:`direct_log_scale` (None: too near the border)."""
+    """The keyframe's window at ``xy`` for :func:`direct_log_scale` (None: too near the border,
+    or ``xy`` not finite)."""
+    if not (math.isfinite(xy[0]) and math.isfinite(xy[1])):
+        return None
     level = _level(window_px, cfg)
     g = max(8, int(round(window_px / 2 ** level)))
     sig = cfg.direct_blur_px
@@ -153,7 +156,7 @@ def _warp(img: np.ndarray, px: float, py: float, A: tuple[float, float, float, f
     if min(xs) < 0.0 or min(ys) < 0.0 or max(xs) > img.shape[1] - 1.0 or max(ys) > img.shape[0] - 1.0:
         return None
     m = np.array([[a11, a12, bx], [a21, a22, by]])
-    out = cv2.warpAffine(img, m, (g, g), flags=_INTERP | cv2.WARP_INVERSE_MAP).ravel()
+    out = cv2.warpAffine(img, m, (g, g), flags=_INTERP | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE).ravel()
     return out if sel is None else out[sel]
 
 
@@ -208,7 +211,8 @@ def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[
         if not det > 0.1:
             return None
         n11, n12, n21, n22 = i22 / det, -i12 / det, -i21 / det, i11 / det  # (I + B)^-1
-        tx, ty = n11 * (tx - t1) + n12 * (ty - t2), n21 * (tx - t1) + n22 * (ty - t2)
+        # W'(d) = A (I + B)^-1 (d - tau) + A t + p = A' (d + t') + p: A' = A (I + B)^-1, t' = (I + B) t - tau
+        tx, ty = i11 * tx + i12 * ty - t1, i21 * tx + i22 * ty - t2
         a11, a12, a21, a22 = a11 * n11 + a12 * n21, a11 * n12 + a12 * n22, a21 * n11 + a22 * n21, a21 * n12 + a22 * n22
         if max(abs(b11), abs(b12), abs(b21), abs(b22)) < cfg.direct_tolerance and abs(t1) + abs(t2) < 10 * cfg.direct_tolerance:
             break
@@ -237,6 +241,8 @@ def direct_log_scale(
     else (a background that fills most of a small target's window), it is started again with
     weights concentrated on the centre (a Gaussian of ``0.15 N``) for its Huber iterations.
     """
+    if not all(math.isfinite(v) for v in (xy[0], xy[1], log_scale, rotation_rad)) or abs(log_scale) > 5.0:
+        return math.nan, math.nan
     g = tpl.t.shape[0]
     k = 2 ** tpl.level
     m0 = math.exp(log_scale)
@@ -279,5 +285,6 @@ def direct_log_scale(
     mi, mt = float(w0 @ iw) / sw, float(w0 @ T) / sw
     di, dt = iw - mi, T - mt
     den = math.sqrt(float(w0 @ (di * di)) * float(w0 @ (dt * dt)))
-    corr = float(w0 @ (di * dt)) / den if den > 0 else math.nan
-    return 0.5 * math.log(det_a), corr
+    if not den > 0:
+        return math.nan, math.nan
+    return 0.5 * math.log(det_a), float(w0 @ (di * dt)) / den

@@ -363,7 +363,7 @@ class RobustMethod:
         L = L_pair
         use_track = cfg.fusion_source == "track" or (cfg.fusion_source == "auto" and all(q[2] for q in self._track))
         if use_track:
-            if len(self._track) > 2:
+            if len(self._track) >= 2:
                 tr = np.array([q[:2] for q in self._track])
                 L_fit, _, _ = fit_looming_track(tr[:, 0], tr[:, 1], t_s, cfg.fusion_model, cfg.fusion_outlier_sigma, recency=cfg.fusion_recency)
                 if math.isfinite(L_fit):
