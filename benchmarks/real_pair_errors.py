@@ -43,9 +43,6 @@ def main(argv: list[str] | None = None) -> int:
     frames = [to_gray_float(f) for f in seq.frames]
     cam = seq.camera
 
-    def log_sec(q: np.ndarray) -> float:
-        return 0.5 * math.log1p(((q[0] - cam.cx) ** 2 + (q[1] - cam.cy) ** 2) / cam.focal_px**2)
-
     print(f"{seq.name}, {args.window_px} px window: direct alignment's log scale against the lidar's, per pair")
     print("| point | lag 1: bias / sd | lag 2 | lag 4 | lag 8 | accepted |")
     print("| ---: | ---: | ---: | ---: | ---: | ---: |")
@@ -65,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
                 if not (math.isfinite(s) and c >= cfg.direct_min_corr):
                     continue
                 acc += 1
-                errs.append((s - (log_sec(uv[k]) - log_sec(uv[j])) - tr) / tr)
+                errs.append((s - (cam.log_sec(uv[k]) - cam.log_sec(uv[j])) - tr) / tr)
             e = np.array(errs)
             cells.append(f"{np.median(e) * 100:+.1f} / {np.std(e) * 100:.1f} %" if e.size else "none")
         print(f"| {p.id} | " + " | ".join(cells) + f" | {acc} of {tot} |")

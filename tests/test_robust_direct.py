@@ -10,6 +10,7 @@ import pytest
 
 from looming import Camera, LoomingEstimator
 from looming.core.kinematics import fit_looming_track
+from looming.core.results import LoomingError
 from looming.robust.config import RobustConfig
 from looming.robust.direct import direct_log_scale, direct_template
 from looming.synthetic.scenes import FreeCameraScene
@@ -172,5 +173,5 @@ def test_direct_refinement_and_track_are_used_below_direct_below_px_only():
     small = LoomingEstimator(cam, 64, method="robust").method
     large = LoomingEstimator(cam, 200, method="robust").method
     assert small._direct and not large._direct
-    with pytest.raises(Exception, match="fusion_source"):
+    with pytest.raises(LoomingError, match="fusion_source"):
         RobustConfig(fusion_source="frames")

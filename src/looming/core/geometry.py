@@ -99,6 +99,12 @@ class Camera:
         d = np.array([(x - self.cx) / self.focal_px, (y - self.cy) / self.focal_px, 1.0])
         return d / np.linalg.norm(d)
 
+    def log_sec(self, xy: tuple[float, float]) -> float:
+        """``ln sec theta`` of the ray through pixel ``xy``, ``theta`` its angle from the optical axis
+        (0 at the principal point): ``R = Z sec theta`` for a point seen there."""
+        f = self.focal_px
+        return 0.5 * math.log1p(((float(xy[0]) - self.cx) ** 2 + (float(xy[1]) - self.cy) ** 2) / (f * f))
+
     def contains(self, xy: tuple[float, float]) -> bool:
         x, y = float(xy[0]), float(xy[1])
         return bool(np.isfinite(x) and np.isfinite(y) and -0.5 <= x <= self.width - 0.5 and -0.5 <= y <= self.height - 0.5)

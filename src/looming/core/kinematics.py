@@ -105,7 +105,11 @@ def _median(a: np.ndarray) -> float:
     ones' sum halved); anything else goes to ``np.median``."""
     if a.ndim != 1 or not 0 < a.size <= 16 or not np.isfinite(a).all():
         return float(np.median(a))
-    v = sorted(a.tolist())
+    return _middle(sorted(a.tolist()))
+
+
+def _middle(v: list[float]) -> float:
+    """The median of a sorted, non-empty list: the middle element, or the two middle ones' sum halved."""
     n = len(v)
     return v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2.0
 
@@ -228,12 +232,12 @@ def fit_looming_track(
         return math.nan, math.nan, np.zeros(t.size)
     if model != "constant_acceleration" or t.size < 4:
         return _fit_track_line(t.tolist(), y.tolist(), t_now_s, outlier_sigma, iterations, noise_floor, recency)
+    # constant acceleration, four frames or more: (c, L, beta)
     tau = t - t_now_s
     # start: the line through the track
     tc = tau - tau.mean()
     L = float(tc @ (y - y.mean())) / float(tc @ tc)
     beta = 0.0
-    quad = model == "constant_acceleration" and t.size >= 4
     rank = np.argsort(np.argsort(-t, kind="stable"), kind="stable")
     w_recent = recency ** rank if recency < 1.0 else np.ones(t.size)
     span = float(max(-tau.min(), 1e-9))
@@ -250,25 +254,18 @@ def fit_looming_track(
         abs_r = np.abs(r)
         sc = max(1.4826 * _median(abs_r), noise_floor)
         w = w_recent / np.maximum(1.0, abs_r / (outlier_sigma * sc))
-        # weighted Gauss-Newton on (c, L[, beta]): the normal equations, written out
-        jl = tau / D
+        # weighted Gauss-Newton on (c, L, beta): the normal equations, written out
+        jl, jb = tau / D, -tau2 / D
         sw0, swl, sr = float(w.sum()), float(w @ jl), float(w @ r)
         sll, slr = float(w @ (jl * jl)), float(w @ (jl * r))
-        if quad:
-            jb = -tau2 / D
-            swb, slb, sbb, sbr = float(w @ jb), float(w @ (jl * jb)), float(w @ (jb * jb)), float(w @ (jb * r))
-            h = np.array([[sw0, swl, swb], [swl, sll, slb], [swb, slb, sbb + prior_w * prior_w]])
-            try:
-                d = np.linalg.solve(h, np.array([sr, slr, sbr - prior_w * prior_w * beta]))
-            except np.linalg.LinAlgError:
-                return math.nan, math.nan, w
-            L += float(d[1])
-            beta += float(d[2])
-        else:
-            det = sw0 * sll - swl * swl
-            if not det > 0:
-                return math.nan, math.nan, w
-            L += (sw0 * slr - swl * sr) / det
+        swb, slb, sbb, sbr = float(w @ jb), float(w @ (jl * jb)), float(w @ (jb * jb)), float(w @ (jb * r))
+        h = np.array([[sw0, swl, swb], [swl, sll, slb], [swb, slb, sbb + prior_w * prior_w]])
+        try:
+            d = np.linalg.solve(h, np.array([sr, slr, sbr - prior_w * prior_w * beta]))
+        except np.linalg.LinAlgError:
+            return math.nan, math.nan, w
+        L += float(d[1])
+        beta += float(d[2])
         if not math.isfinite(L):
             return math.nan, math.nan, w
     return L, beta, w
@@ -298,9 +295,7 @@ def _fit_track_line(t: list[float], y: list[float], t_now_s: float, outlier_sigm
         c = sum(wi * (yi - fi) for wi, yi, fi in zip(w, y, f)) / sw0
         r = [yi - (c + fi) for yi, fi in zip(y, f)]
         abs_r = [abs(v) for v in r]
-        v = sorted(abs_r)
-        med = v[n // 2] if n % 2 else (v[n // 2 - 1] + v[n // 2]) / 2.0
-        sc = max(1.4826 * med, noise_floor)
+        sc = max(1.4826 * _middle(sorted(abs_r)), noise_floor)
         w = [wr / max(1.0, ar / (outlier_sigma * sc)) for wr, ar in zip(w_recent, abs_r)]
         jl = [a / d for a, d in zip(tau, D)]
         sw0 = sum(w)

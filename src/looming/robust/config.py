@@ -200,8 +200,6 @@ class RobustConfig:
         The alignment is used only if its final Hann-weighted correlation reaches this ...
     direct_max_change : float
         ... and its log scale lies within this of the spectral one ...
-    direct_max_se : float
-        ... and the fit's standard error of the log scale is at most this (off by default) ...
     direct_min_kept : float
         ... and its robust weights keep at least this share of the window's
         structure (Hann weight times squared gradient): a fit that drops most of
@@ -286,7 +284,6 @@ class RobustConfig:
     direct_tukey: float = 3.0
     direct_min_corr: float = 0.8
     direct_max_change: float = 0.1
-    direct_max_se: float = 1.0
     direct_min_kept: float = 0.3
     direct_max_pixels: int = 4096
     direct_huber_iterations: int = 2
@@ -302,7 +299,7 @@ class RobustConfig:
             "min_motion_slant_change_rad": (0.0, 1.5), "fusion_recency": (0.0, 1.0), "renew_below_corr": (-1.0, 1.0), "renew_log_scale": (1e-4, 100.0),
             "blur_cut": (0.0, 1e3), "spectral_outlier_sigma": (0.0, 100.0),
             "direct_max_px": (8, 100000), "direct_iterations": (1, 100), "direct_blur_px": (0.0, 20.0), "direct_tukey": (1.0, 100.0),
-            "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "fusion_frames": (2, 100), "direct_max_se": (0.0, 1e6), "direct_min_kept": (0.0, 1.0), "direct_max_pixels": (64, 10**7),
+            "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "fusion_frames": (2, 100), "direct_min_kept": (0.0, 1.0), "direct_max_pixels": (64, 10**7),
             "direct_below_px": (0, 100000), "direct_history": (1, 1000), "direct_huber_iterations": (0, 100),
         })
         for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur"):

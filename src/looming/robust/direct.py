@@ -161,10 +161,9 @@ def _warp(img: np.ndarray, px: float, py: float, A: tuple[float, float, float, f
 
 
 def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[float, float, float, float],
-           w_start: np.ndarray, cfg: RobustConfig) -> tuple[tuple[float, float, float, float], tuple[float, float], np.ndarray, np.ndarray, float] | None:
-    """Inverse compositional Gauss-Newton from ``A``: the warp ``(A, t)``, the warped image, the
-    last robust weights and the standard error of the log scale; ``w_start`` weights the Huber
-    iterations."""
+           w_start: np.ndarray, cfg: RobustConfig) -> tuple[tuple[float, float, float, float], tuple[float, float], np.ndarray, np.ndarray] | None:
+    """Inverse compositional Gauss-Newton from ``A``: the warp ``(A, t)``, the warped image and the
+    last robust weights; ``w_start`` weights the Huber iterations."""
     T = tpl.tv
     w0, jt = tpl.w0, tpl.jt
     g = tpl.t.shape[0]
@@ -203,7 +202,6 @@ def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[
             dp = np.linalg.solve(hess, (jw @ e).astype(np.float64))
         except np.linalg.LinAlgError:
             return None
-        res_var = float(w @ (e * e)) / max(float(w.sum()), 1e-12)
         # inverse composition: W <- W o (I + B, tau)^-1
         b11, b12, b21, b22, t1, t2 = dp.tolist()
         i11, i12, i21, i22 = 1.0 + b11, b12, b21, 1.0 + b22
@@ -219,13 +217,7 @@ def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[
     iw = _warp(img, px, py, (a11, a12, a21, a22), (tx, ty), g, tpl.sel)
     if iw is None:
         return None
-    # the standard error of s = ln sqrt(det A): ds = -tr(B) / 2, cov(B, tau) = res_var H^-1
-    try:
-        cov = np.linalg.inv(hess) * res_var
-    except np.linalg.LinAlgError:
-        return None
-    se = 0.5 * math.sqrt(max(float(cov[0, 0] + cov[3, 3] + 2.0 * cov[0, 3]), 0.0))
-    return (a11, a12, a21, a22), (tx, ty), iw, rw, se
+    return (a11, a12, a21, a22), (tx, ty), iw, rw
 
 
 def direct_log_scale(
@@ -272,9 +264,7 @@ def direct_log_scale(
             break
     else:
         return math.nan, math.nan
-    (a11, a12, a21, a22), _, iw, _, se = fit
-    if not se <= cfg.direct_max_se:  # too little structure to pin the scale (a few dots, one straight edge)
-        return math.nan, math.nan
+    (a11, a12, a21, a22), _, iw, _ = fit
     if float(tpl.info @ fit[3]) < cfg.direct_min_kept * float(tpl.info.sum()):
         return math.nan, math.nan  # the robust weights dropped most of the structure: nothing agrees
     det_a = a11 * a22 - a12 * a21

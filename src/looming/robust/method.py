@@ -253,12 +253,6 @@ class RobustMethod:
         conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr)
         return float(np.clip(conf_match, 0.0, 1.0) * min(1.0, spec.contrast / (cfg.confidence_contrast_factor * cfg.min_contrast)))
 
-    def _log_sec(self, xy: tuple[float, float]) -> float:
-        """``ln sec theta`` of the ray through pixel ``xy`` (0 at the principal point)."""
-        cx, cy = self.camera.principal_point
-        f = self.camera.focal_px
-        return 0.5 * math.log1p(((xy[0] - cx) ** 2 + (xy[1] - cy) ** 2) / (f * f))
-
     # -- keyframes -----------------------------------------------------------
     def _new_keyframe(self, gray: np.ndarray, fixation_xy: tuple[float, float], t_s: float, log_range: float, log_mean_scale: float,
                       n_frames: int, plain: list[LogPolarSpectrum | None] | None = None) -> None:
@@ -354,7 +348,7 @@ class RobustMethod:
         self._strain_rates.append((m.strain_p / x, m.strain_q / x))
         rr = self._log_range_ratio(m, rate, x, slant, tilt)
         tilt = rr.tilt_rad
-        ell = rr.ell - (self._log_sec(fixation_xy) - self._log_sec(key.xy) if cfg.off_axis_correction else 0.0)
+        ell = rr.ell - (self.camera.log_sec(fixation_xy) - self.camera.log_sec(key.xy) if cfg.off_axis_correction else 0.0)
         log_range = key.log_range + ell
         # 5. the temporal model: the newest pair alone, then fitted over the recent frames (or pairs)
         L_pair = looming_from_log_scale(ell, x)
@@ -364,8 +358,7 @@ class RobustMethod:
         use_track = cfg.fusion_source == "track" or (cfg.fusion_source == "auto" and all(q[2] for q in self._track))
         if use_track:
             if len(self._track) >= 2:
-                tr = np.array([q[:2] for q in self._track])
-                L_fit, _, _ = fit_looming_track(tr[:, 0], tr[:, 1], t_s, cfg.fusion_model, cfg.fusion_outlier_sigma, recency=cfg.fusion_recency)
+                L_fit, _, _ = fit_looming_track([q[0] for q in self._track], [q[1] for q in self._track], t_s, cfg.fusion_model, cfg.fusion_outlier_sigma, recency=cfg.fusion_recency)
                 if math.isfinite(L_fit):
                     L = L_fit
         elif len(self._pairs) > 1:
