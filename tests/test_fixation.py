@@ -148,6 +148,21 @@ def test_estimator_input_errors():
         est.update(np.zeros((240, 320), np.float32), 0.0)
 
 
+def test_the_tracking_patch_follows_the_measuring_window():
+    from looming.video.points import default_patch_px
+    from looming.video.tracking import TrackerConfig
+
+    assert [default_patch_px(w) for w in (16, 48, 64, 96, 160, 200)] == [48, 48, 64, 96, 160, 160]
+    cam = Camera(640, 480, 500.0)
+    assert VideoLoomingEstimator(cam, 64, "paper", fixation=(320.0, 240.0)).tracker_config.patch_px == 64
+    assert VideoLoomingEstimator(cam, 200, "paper", fixation=(320.0, 240.0)).tracker_config.patch_px == 160
+    mine = TrackerConfig(patch_px=80)
+    v = VideoLoomingEstimator(cam, 64, "paper", fixation=(320.0, 240.0), tracker=mine, points=4)
+    assert v.tracker_config is mine and v.map_settings.tracker.patch_px == 80  # a user's patch bounds the map's
+    v = VideoLoomingEstimator(cam, 64, "paper", fixation=(320.0, 240.0), points=4)
+    assert v.map_settings.tracker.patch_px == 96  # the map's patch: its window + 32, at least 96
+
+
 def test_invalid_while_lost_then_restarts():
     frames = _scene_frames(11, occlude=(5,))
     est = VideoLoomingEstimator(SMALL, 96, "paper", fixation=tuple(frames[0][1]))

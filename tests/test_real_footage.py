@@ -18,6 +18,8 @@ from looming.evaluation import bench as b
 from looming.evaluation.real import evaluate, frame_scores, load_sequence, run_point, score_series
 from looming.synthetic.conditions import bench_sequences
 from looming.synthetic.scenes import ApproachScene
+from looming.video.estimator import VideoLoomingEstimator
+from looming.video.tracking import TrackerConfig
 
 KITTI = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "kitti_leadcar"
 
@@ -230,6 +232,26 @@ def test_robust_on_the_kitti_lead_car():
         assert s["valid_fraction"] > 0.95
         r0 = run_point(seq, p, "robust:direct_refine=false", 64, "given")
         assert s["median_rel_err"] < score_series(r0["looming_per_s"], p.looming_per_s, seq.t_s)["median_rel_err"], p.id
+
+
+def test_robust_tracked_on_the_kitti_lead_car_follows_the_car_not_the_road():
+    """The full video path from each point's first position, 64 px window, frames 0-59: the
+    tracking patch is the measuring window (measured 5.4 % on point 0 and 6.1 % on point 2, low
+    on the car beside the road); the former 160 px patch took in the road and the background
+    and drifted (8.9 % and 11.7 %).  Held at 8 % here, and the window's patch must beat the 160 px one."""
+    seq = load_sequence(kitti_or_skip(), max_frames=60)
+    for pid in (0, 2):
+        p = seq.points[pid]
+        r = run_point(seq, p, "robust", 64, "tracked")
+        s = score_series(r["looming_per_s"], p.looming_per_s, seq.t_s)
+        assert s["median_rel_err"] < 0.08, pid
+        v = VideoLoomingEstimator(seq.camera, 64, "robust", fixation=p.uv_frame0, refixate=False, tracker=TrackerConfig())
+        assert v.tracker_config.patch_px == 160
+        est = []
+        for k in range(seq.n_frames):
+            e = v.update(seq.frames[k], float(seq.t_s[k]))
+            est.append(e.looming_per_s if e.valid else float("nan"))
+        assert s["median_rel_err"] < score_series(np.array(est), p.looming_per_s, seq.t_s)["median_rel_err"], pid
 
 
 def test_evaluate_command_on_kitti_writes_table_json_and_plots(tmp_path, capsys):

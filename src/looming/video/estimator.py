@@ -52,7 +52,7 @@ from ..core.results import LoomingError, LoomingEstimate
 from ..core.validate import check_int, check_real, check_time, check_xy
 from .calibration import CameraCalibration
 from .context import FrameContext
-from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_window_px, largest_window_px
+from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_patch_px, default_window_px, largest_window_px
 from .tracking import TrackerConfig
 from .virtual import default_crop_px
 
@@ -135,6 +135,8 @@ class VideoLoomingEstimator:
         optical axis (True, the point of this class); False measures at the
         tracked point in the original frame.
     tracker : TrackerConfig, optional
+        The primary point's tracker; by default one whose patch is the measuring window
+        (within 48..160 px: :func:`looming.video.points.default_patch_px`).
     window_margin_px : int
         The window plus this margin on each side must come from inside the
         source image, else the frame is invalid (or the point re-fixated).
@@ -226,7 +228,7 @@ class VideoLoomingEstimator:
                 raise LoomingError(f"fixation point ({fx:g}, {fy:g}) lies outside the {cam.width} x {cam.height} image")
             self._fixation_spec = (fx, fy)
         self.virtual_fixation = bool(virtual_fixation)
-        self.tracker_config = tracker or TrackerConfig()
+        self.tracker_config = tracker or TrackerConfig(patch_px=default_patch_px(window_px))
         self.window_margin_px = int(window_margin_px)
         self.n_points = check_int("points", points, 0, 1024)
         if grid is not None:
@@ -255,7 +257,7 @@ class VideoLoomingEstimator:
             if mw > largest:
                 raise LoomingError(f"map_window_px={mw} does not fit in a {cam.width} x {cam.height} image (the largest that fits is {largest})")
             self.map_window_px = mw
-            mt = map_tracker or replace(self.tracker_config, patch_px=min(self.tracker_config.patch_px, max(96, mw + 32)),
+            mt = map_tracker or replace(self.tracker_config, patch_px=min((tracker or TrackerConfig()).patch_px, max(96, mw + 32)),
                                         max_points=min(self.tracker_config.max_points, 30), search_px=min(self.tracker_config.search_px, 64),
                                         forward_backward=False)
             self.map_settings = replace(self.settings, window_px=mw, crop_px=default_crop_px(mw), tracker=mt)

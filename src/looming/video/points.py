@@ -36,7 +36,7 @@ from .context import FrameContext
 from .tracking import FixationTracker, TrackerConfig, TrackStep, fixation_candidates
 from .virtual import VirtualFixation
 
-__all__ = ["PointSettings", "Region", "FixatedPoint", "TtcAlarm", "choose_points", "default_window_px", "largest_window_px", "WINDOW_LEAVES"]
+__all__ = ["PointSettings", "Region", "FixatedPoint", "TtcAlarm", "choose_points", "default_patch_px", "default_window_px", "largest_window_px", "WINDOW_LEAVES"]
 
 WINDOW_LEAVES = "the virtually fixated window leaves the image"
 #: tracker reasons that mean the point is out of view (re-fixate at once)
@@ -68,6 +68,17 @@ def default_window_px(width: int, height: int) -> int:
     (and never more than the shorter side)."""
     short = min(int(width), int(height))
     return int(min(short, 200, max(64, round(short / 3))))
+
+
+def default_patch_px(window_px: int) -> int:
+    """The tracking patch for a ``window_px`` measuring window: the window itself, within 48..160 px.
+
+    The tracker follows the surface the window measures; a patch much larger
+    than the window takes in other surfaces (the road and the background
+    beside a car), whose motion differs by a fraction of a pixel per frame
+    and pulls the point off its surface.
+    """
+    return int(min(TrackerConfig.patch_px, max(48, int(window_px))))
 
 
 @dataclass(frozen=True)
