@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -126,6 +127,45 @@ def test_loss_then_reacquisition():
     assert steps[6].reason.startswith("fixation lost") and tr.xy is not None
     for s, (_, truth) in list(zip(steps, frames))[8:]:
         assert math.dist(s.xy, truth) < 1.0  # ORB similarity fit, then LK again
+
+
+def _plain_centre_frames(n: int, step_px: float = 1.5) -> list[tuple[np.ndarray, tuple[float, float]]]:
+    """A blob texture with a plain 112 px square about the point, translating by ``step_px`` a frame."""
+    rng = np.random.default_rng(3)
+    base = cv2.GaussianBlur(rng.random((360, 480)).astype(np.float32), (0, 0), 2.0)
+    base[124:236, 184:296] = float(base.mean())
+    out = []
+    for k in range(n):
+        m = np.float32([[1, 0, step_px * k], [0, 1, 0.5 * step_px * k]])
+        out.append((cv2.warpAffine(base, m, (480, 360), flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT), (239.5 + step_px * k, 179.5 + 0.5 * step_px * k)))
+    return out
+
+
+def test_a_small_patch_on_a_plain_surface_falls_back_to_the_wide_patch():
+    from looming.video.tracking import TrackerConfig, reference_features
+
+    frames = _plain_centre_frames(6)
+    lost = FixationTracker(frames[0][1], TrackerConfig(patch_px=48, fallback_patch_px=0))
+    kept = FixationTracker(frames[0][1], TrackerConfig(patch_px=48))
+    s_lost = [lost.update(img) for img, _ in frames]
+    s_kept = [kept.update(img) for img, _ in frames]
+    assert not s_lost[1].valid and "too little texture" in s_lost[1].reason
+    assert all(s.valid for s in s_kept), [s.reason for s in s_kept]
+    for s, (_, truth) in zip(s_kept, frames):
+        assert math.dist(s.xy, truth) < 0.3
+    # a lost point is found again from the wide square's ORB features, not the small patch's
+    img0, xy0 = frames[0]
+    n_small = len(reference_features(img0, xy0, TrackerConfig(patch_px=48, fallback_patch_px=0))[0])
+    n_wide = len(reference_features(img0, xy0, TrackerConfig(patch_px=48))[0])
+    assert n_wide > 3 * max(n_small, 1) and n_wide >= TrackerConfig().reacquire_min_inliers
+
+
+def test_tracker_config_checks_the_fallback_patch():
+    from looming.video.tracking import TrackerConfig
+
+    for bad in (-1, 1.5, True):
+        with pytest.raises(LoomingError, match="fallback_patch_px"):
+            TrackerConfig(fallback_patch_px=bad)
 
 
 def test_choose_fixation_prefers_texture_near_centre():

@@ -19,7 +19,7 @@ from .calibration import CameraCalibration, load_calibration
 from .context import FrameContext
 from .estimator import TtcWarning, VideoFrameResult, VideoLoomingEstimator
 from .pipeline import process_stream, window_quad
-from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_window_px
+from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_patch_px, default_window_px
 from .records import CSV_FIELDS, csv_fields, frame_record, result_document, summarize_records, warning_events
 from .sources import (
     IMAGE_SUFFIXES,
@@ -71,6 +71,7 @@ __all__ = [
     "Region",
     "TtcAlarm",
     "choose_points",
+    "default_patch_px",
     "default_window_px",
     "process_stream",
     "window_quad",

@@ -162,8 +162,9 @@ class VideoLoomingEstimator:
         what about 4 of the primary's windows would).
     map_tracker : TrackerConfig, optional
         The map points' tracker (by default the primary's with at most 30 corners in a patch of
-        the map window plus 32 px, at least 96, following up to 64 px a frame, in one Lucas-Kanade
-        pass: no forward-backward check, RANSAC alone rejects the outliers).
+        the map window plus 32 px, at least 96 and at most 160 or a given ``tracker``'s patch,
+        following up to 64 px a frame, in one Lucas-Kanade pass: no forward-backward check,
+        RANSAC alone rejects the outliers).
     **options
         Passed to the method.
 

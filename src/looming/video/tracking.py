@@ -21,7 +21,7 @@ Forward-backward error: automatic detection of tracking failures.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Callable
 
 import cv2
@@ -96,6 +96,12 @@ class TrackerConfig:
         Track each corner back again and drop those whose round trip misses
         by more than ``fb_max_px`` (False: one pass, half the Lucas-Kanade
         work; the RANSAC fit alone rejects the outliers).
+    fallback_patch_px : int
+        When the patch holds too few corners to follow (a small patch on a
+        plain part of the surface), :class:`FixationTracker` tries the step
+        again in a patch this large before it gives the point up; and a lost
+        point is re-acquired from the ORB features of a square twice the
+        larger of ``patch_px`` and this.  At or below ``patch_px``: no retry.
     """
 
     patch_px: int = 160
@@ -116,10 +122,13 @@ class TrackerConfig:
     reacquire_min_inliers: int = 15
     reuse_corners: bool = True
     forward_backward: bool = True
+    fallback_patch_px: int = 160
 
     def __post_init__(self) -> None:
         if self.patch_px < 24:
             raise LoomingError(f"patch_px must be >= 24, got {self.patch_px!r}")
+        if not isinstance(self.fallback_patch_px, (int, np.integer)) or isinstance(self.fallback_patch_px, bool) or self.fallback_patch_px < 0:
+            raise LoomingError(f"fallback_patch_px must be an integer >= 0, got {self.fallback_patch_px!r}")
         if self.model not in ("homography", "affine", "similarity"):
             raise LoomingError(f"tracker model must be 'homography', 'affine' or 'similarity', got {self.model!r}")
         if self.min_inliers < 3:
@@ -396,10 +405,12 @@ def frame_features(gray: np.ndarray, config: TrackerConfig | None = None) -> tup
 
 
 def reference_features(ref_gray: np.ndarray, ref_xy: tuple[float, float], config: TrackerConfig | None = None) -> tuple[list, np.ndarray | None]:
-    """ORB features of the ``2 patch_px`` square around the point in the last frame it was tracked in."""
+    """ORB features of the square twice ``max(patch_px, fallback_patch_px)`` around the point in the
+    last frame it was tracked in (a small tracking patch holds too few features to be found again)."""
     cfg = config or TrackerConfig()
-    a = cv2.equalizeHist(normalise_brightness(ref_gray, ref_xy, 2 * cfg.patch_px))
-    mask = _patch_mask(a.shape, ref_xy, 2 * cfg.patch_px)
+    side = 2 * max(cfg.patch_px, cfg.fallback_patch_px)
+    a = cv2.equalizeHist(normalise_brightness(ref_gray, ref_xy, side))
+    mask = _patch_mask(a.shape, ref_xy, side)
     return _orb_features(a, max(200, cfg.orb_features // 4), mask)
 
 
@@ -413,8 +424,8 @@ def reacquire_fixation(
 ) -> TrackStep:
     """Find the point ``ref_xy`` of ``ref_gray`` again anywhere in ``gray``.
 
-    ORB features of the ``2 patch_px`` square around the point in the
-    reference are matched (Lowe's ratio test) against ORB features of the
+    ORB features of the square around the point in the reference
+    (:func:`reference_features`) are matched (Lowe's ratio test) against ORB features of the
     whole new frame; a similarity fitted by RANSAC maps the point.  ORB is
     invariant to rotation and, through its pyramid, to scale, so the point is
     found again after the camera has moved on while it was lost.
@@ -631,6 +642,14 @@ class FixationTracker:
             if step.valid:
                 self._keep(gray, step.xy, b, followed)
                 return step
+            if step.n_points < cfg.min_inliers and cfg.fallback_patch_px > cfg.patch_px and s.ref_gray is not None:
+                # too few corners in the patch: the same step in the wider one, then the patch again
+                wide = replace(cfg, patch_px=cfg.fallback_patch_px)
+                a2 = _Patch(s.ref_gray, s.xy, wide)
+                step2, _ = _step(a2, _Patch(gray, s.xy, wide), a2.corners(s.xy, wide), s.xy, wide)
+                if step2.valid:
+                    self._keep(gray, step2.xy, None, None)
+                    return step2
             s.lost, s.patch, s.corners = True, None, None
             s.lost_frames = 1
             return TrackStep.lost(f"fixation lost: {step.reason}", step.n_points, step.n_inliers)
