@@ -234,6 +234,18 @@ def test_robust_on_the_kitti_lead_car():
         assert s["median_rel_err"] < score_series(r0["looming_per_s"], p.looming_per_s, seq.t_s)["median_rel_err"], p.id
 
 
+def test_the_direct_refinement_holds_at_128_px_on_the_kitti_lead_car():
+    """At 128 px (the car's rear is about 130 px wide: road and background in the window) the
+    spectrum alone read 22.6 % / 34.8 % on points 0 and 2 (frames 0-59), the refinement 14.0 % /
+    10.3 %; held at 20 % here, and the refinement must beat the spectrum by a third."""
+    seq = load_sequence(kitti_or_skip(), max_frames=60)
+    for pid in (0, 2):
+        p = seq.points[pid]
+        s = score_series(run_point(seq, p, "robust", 128, "given")["looming_per_s"], p.looming_per_s, seq.t_s)
+        s0 = score_series(run_point(seq, p, "robust:direct_refine=false", 128, "given")["looming_per_s"], p.looming_per_s, seq.t_s)
+        assert s["median_rel_err"] < 0.20 and s["median_rel_err"] < 0.67 * s0["median_rel_err"], (pid, s, s0)
+
+
 def test_robust_tracked_on_the_kitti_lead_car_follows_the_car_not_the_road():
     """The full video path from each point's first position, 64 px window, frames 0-59: the
     tracking patch is the measuring window (measured 5.4 % on point 0 and 6.1 % on point 2, low

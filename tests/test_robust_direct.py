@@ -173,5 +173,8 @@ def test_direct_refinement_and_track_are_used_below_direct_below_px_only():
     small = LoomingEstimator(cam, 64, method="robust").method
     large = LoomingEstimator(cam, 200, method="robust").method
     assert small._direct and not large._direct
+    # every window but the 200 px default (on KITTI at 128 px the spectrum alone read 22.5 %, with it 11.9 %)
+    assert all(LoomingEstimator(cam, w, method="robust").method._direct for w in (96, 128, 160, 199))
+    assert LoomingEstimator(cam, 200, method="robust:direct_below_px=256").method._direct
     with pytest.raises(LoomingError, match="fusion_source"):
         RobustConfig(fusion_source="frames")

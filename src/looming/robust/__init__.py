@@ -123,7 +123,7 @@ to the last ``fusion_pairs`` matches (:func:`looming.core.kinematics.fit_looming
 
 Small windows on real objects
 -----------------------------
-Below ``direct_below_px`` (128 px) the spectral log scale is refined by a
+Below ``direct_below_px`` (200 px) the spectral log scale is refined by a
 photometric affine alignment of the keyframe's window onto the frame
 (:mod:`looming.robust.direct`: grey values, no features), used only where it
 agrees; the temporal fit then runs over the chained log range of the last
