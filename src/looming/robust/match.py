@@ -230,32 +230,41 @@ def coarse_scale_rotation(spec_a: LogPolarSpectrum, spec_b: LogPolarSpectrum, ma
     """Exhaustive search of ``(s0, rho)`` maximising the correlation of the log-polar spectra.
 
     Shifts along ``u`` are tried every half sample up to ``max_log_scale``;
-    all ``n_orient`` circular shifts along ``phi`` at once by FFT.
+    all ``n_orient`` circular shifts along ``phi`` at once by FFT, and all the
+    ``u`` shifts in one batch (a shift keeps the samples of b whose shifted
+    sample of a stays on a's grid, and needs half the band).
     """
     g = spec_b.grid
     qb = spec_b.q[:, g.band]
     qb = qb - qb.mean()
     ub = g.u[g.band]
-    best = (-np.inf, 0.0, 0.0)
-    n_o = g.phi.size
-    for s in np.arange(-max_log_scale, max_log_scale + 1e-9, 0.5 * g.du):
-        x = (ub + s - g.u[0]) / g.du
-        ok = (x >= 0) & (x <= g.u.size - 1)
-        if ok.sum() < 0.5 * ub.size:
-            continue
-        xi = np.clip(x[ok], 0, g.u.size - 1 - 1e-9)
-        x0 = np.floor(xi).astype(np.intp)
-        fx = xi - x0
-        qa = spec_a.q[:, x0] * (1 - fx) + spec_a.q[:, np.minimum(x0 + 1, g.u.size - 1)] * fx
-        qa = qa - qa.mean()
-        qbb = qb[:, ok] - qb[:, ok].mean()
-        # circular cross-correlation along phi: c[r] = sum qa[i - r] qb[i]
-        cc = np.fft.irfft(np.conj(np.fft.rfft(qa, axis=0)) * np.fft.rfft(qbb, axis=0), n=n_o, axis=0).sum(axis=1)
-        den = math.sqrt(float((qa * qa).sum() * (qbb * qbb).sum())) or 1.0
-        r = int(np.argmax(cc))
-        if cc[r] / den > best[0]:
-            best = (cc[r] / den, float(s), r * math.pi / n_o)
-    rho = best[2] if best[2] <= math.pi / 2 else best[2] - math.pi
-    return best[1], rho
+    n_o, n_b, n_u = g.phi.size, ub.size, g.u.size
+    shifts = np.arange(-max_log_scale, max_log_scale + 1e-9, 0.5 * g.du)
+    x = (ub[None, :] + shifts[:, None] - g.u[0]) / g.du  # (shifts, band)
+    ok = (x >= 0) & (x <= n_u - 1)
+    n_ok = ok.sum(axis=1)
+    use = n_ok >= 0.5 * n_b
+    if not use.any():
+        return 0.0, 0.0
+    x, ok, n_ok, shifts = x[use], ok[use], n_ok[use], shifts[use]
+    m = ok.astype(float)[None, :, :]  # (1, shifts, band)
+    xi = np.clip(x, 0, n_u - 1 - 1e-9)
+    x0 = np.floor(xi).astype(np.intp)
+    fx = xi - x0
+    qa = spec_a.q[:, x0] * (1 - fx) + spec_a.q[:, np.minimum(x0 + 1, n_u - 1)] * fx  # (n_o, shifts, band)
+    cnt = n_o * n_ok
+    qa = (qa - ((qa * m).sum(axis=(0, 2)) / cnt)[None, :, None]) * m
+    qbb = (qb[:, None, :] - ((qb[:, None, :] * m).sum(axis=(0, 2)) / cnt)[None, :, None]) * m
+    # circular cross-correlation along phi, summed over u: c[r, s] = sum qa[i - r, s, :] qb[i, s, :]
+    spec = (np.conj(np.fft.rfft(qa, axis=0)) * np.fft.rfft(qbb, axis=0)).sum(axis=2)
+    cc = np.fft.irfft(spec, n=n_o, axis=0)  # (n_o, shifts)
+    den = np.sqrt((qa * qa).sum(axis=(0, 2)) * (qbb * qbb).sum(axis=(0, 2)))
+    den[~(den > 0)] = 1.0
+    r = np.argmax(cc, axis=0)
+    score = cc[r, np.arange(r.size)] / den
+    k = int(np.argmax(score))  # the first of equal scores, as a scan would keep it
+    best_rho = int(r[k]) * math.pi / n_o
+    rho = best_rho if best_rho <= math.pi / 2 else best_rho - math.pi
+    return float(shifts[k]), rho
 
 
