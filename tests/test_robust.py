@@ -153,6 +153,44 @@ def test_relative_scale_fronto_parallel(blobs_pair_frames, m):
     assert inv.valid and inv.scale == pytest.approx(1.0 / m, rel=0.02)
 
 
+def _coarse_by_loop(spec_a, spec_b, max_log_scale=0.8):
+    """The coarse search written as a scan over the scale shifts (its first implementation)."""
+    g = spec_b.grid
+    qb = spec_b.q[:, g.band] - spec_b.q[:, g.band].mean()
+    ub, n_o = g.u[g.band], g.phi.size
+    best = (-np.inf, 0.0, 0.0)
+    for sh in np.arange(-max_log_scale, max_log_scale + 1e-9, 0.5 * g.du):
+        x = (ub + sh - g.u[0]) / g.du
+        ok = (x >= 0) & (x <= g.u.size - 1)
+        if ok.sum() < 0.5 * ub.size:
+            continue
+        xi = np.clip(x[ok], 0, g.u.size - 1 - 1e-9)
+        x0 = np.floor(xi).astype(np.intp)
+        fx = xi - x0
+        qa = spec_a.q[:, x0] * (1 - fx) + spec_a.q[:, np.minimum(x0 + 1, g.u.size - 1)] * fx
+        qa = qa - qa.mean()
+        qbb = qb[:, ok] - qb[:, ok].mean()
+        cc = np.fft.irfft(np.conj(np.fft.rfft(qa, axis=0)) * np.fft.rfft(qbb, axis=0), n=n_o, axis=0).sum(axis=1)
+        den = math.sqrt(float((qa * qa).sum() * (qbb * qbb).sum())) or 1.0
+        r = int(np.argmax(cc))
+        if cc[r] / den > best[0]:
+            best = (cc[r] / den, float(sh), r * math.pi / n_o)
+    return best[1], (best[2] if best[2] <= math.pi / 2 else best[2] - math.pi)
+
+
+@pytest.mark.parametrize("m", [1.02, 1.5, 2.0])
+def test_coarse_search_finds_the_magnification_as_a_scan_would(blobs_pair_frames, m):
+    """The batched coarse search: within a step of ln m, and the scan's answer to the bit, both ways."""
+    from looming.robust.match import coarse_scale_rotation
+
+    a = window_spectrum(blobs_pair_frames[1.0], C, 200)
+    b = window_spectrum(blobs_pair_frames[m], C, 200)
+    for x, y, truth in ((a, b, math.log(m)), (b, a, -math.log(m))):
+        s0, rho = coarse_scale_rotation(x, y)
+        assert (s0, rho) == _coarse_by_loop(x, y)
+        assert abs(s0 - truth) <= 0.5 * a.grid.du + 1e-9 and abs(rho) < 0.1
+
+
 def test_relative_scale_invariances(blobs_pair_frames):
     """Gain and offset, a roll of the camera about its axis, a shift of a few pixels: same magnification."""
     a, b = blobs_pair_frames[1.0], blobs_pair_frames[1.5]
