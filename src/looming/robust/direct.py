@@ -102,6 +102,18 @@ def _blurred_crop(gray: np.ndarray, cx: float, cy: float, half_px: int, level: i
     return c, (cx - x0 + 0.5) / k - 0.5, (cy - y0 + 0.5) / k - 0.5
 
 
+def _top(v: np.ndarray, k: int) -> np.ndarray:
+    """The indices of the ``k`` largest of ``v``, ascending: ``np.sort(np.argsort(v, kind="stable")[-k:])``
+    (ties at the cut go to the later indices, as in the stable sort) in O(n)."""
+    n = v.size
+    if k >= n:
+        return np.arange(n)
+    thr = np.partition(v, n - k)[n - k]
+    above = np.flatnonzero(v > thr)
+    tied = np.flatnonzero(v == thr)
+    return np.sort(np.concatenate([above, tied[tied.size - (k - above.size) :]]))
+
+
 def direct_template(gray: np.ndarray, xy: tuple[float, float], window_px: int, cfg: RobustConfig) -> DirectTemplate | None:
     """The keyframe's window at ``xy`` for :func:`direct_log_scale` (None: too near the border,
     or ``xy`` not finite)."""
@@ -133,11 +145,11 @@ def direct_template(gray: np.ndarray, xy: tuple[float, float], window_px: int, c
     if gm.size > cfg.direct_max_pixels:
         # the pixels that carry the alignment's information (Hann weight x squared gradient), at most
         # direct_max_pixels of them: the cost stays that of a 64 px window
-        sel = np.sort(np.argsort(w0 * gm, kind="stable")[gm.size - cfg.direct_max_pixels :])
+        sel = _top(w0 * gm, cfg.direct_max_pixels)
         tx, ty, fx, fy, gm, w0 = tx[sel], ty[sel], fx[sel], fy[sel], gm[sel], w0[sel]
     tv = t.ravel() if sel is None else t.ravel()[sel]
     jt = np.stack([tx * fx, tx * fy, ty * fx, ty * fy, tx, ty], axis=0)
-    edges = np.argsort(gm, kind="stable")[gm.size // 2 :]  # by rank: a flat texture's median gradient is 0
+    edges = _top(gm, gm.size - gm.size // 2)  # by rank: a flat texture's median gradient is 0
     return DirectTemplate(t, w0, jt, fx, fy, level, delta, edges, (w0 * gm).astype(np.float32), tv, sel)
 
 
