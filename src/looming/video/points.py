@@ -95,7 +95,8 @@ class PointSettings:
     options : dict
         Method options.
     virtual_fixation : bool
-    tracker : TrackerConfig
+    tracker : TrackerConfig, optional
+        None (the default): a tracker whose patch is the window (:func:`default_patch_px`).
     window_margin_px : int
         The window plus this margin each side must come from inside the image.
     crop_px : int
@@ -111,11 +112,15 @@ class PointSettings:
     method: str
     options: dict = field(default_factory=dict)
     virtual_fixation: bool = True
-    tracker: TrackerConfig = TrackerConfig()
+    tracker: TrackerConfig | None = None
     window_margin_px: int = 0
     crop_px: int = 300
     refixate: bool = True
     reacquire_frames: int = 2
+
+    def __post_init__(self) -> None:
+        if self.tracker is None:
+            object.__setattr__(self, "tracker", TrackerConfig(patch_px=default_patch_px(self.window_px)))
 
     def fits(self, xy: tuple[float, float], room_px: int = 0) -> bool:
         """Whether a point at ``xy`` (source pixels) can be measured: its window (plus margin, plus
