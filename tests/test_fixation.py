@@ -163,9 +163,11 @@ def test_a_small_patch_on_a_plain_surface_falls_back_to_the_wide_patch():
 def test_tracker_config_checks_the_fallback_patch():
     from looming.video.tracking import TrackerConfig
 
-    for bad in (-1, 1.5, True):
+    for bad in (-1, 1.5, True, np.True_):
         with pytest.raises(LoomingError, match="fallback_patch_px"):
             TrackerConfig(fallback_patch_px=bad)
+    c = TrackerConfig(fallback_patch_px=np.uint8(200))  # a NumPy integer becomes an int (2 x uint8 200 would wrap)
+    assert type(c.fallback_patch_px) is int and c.fallback_patch_px == 200
 
 
 def test_choose_fixation_prefers_texture_near_centre():

@@ -191,6 +191,17 @@ def test_coarse_search_finds_the_magnification_as_a_scan_would(blobs_pair_frames
         assert abs(s0 - truth) <= 0.5 * a.grid.du + 1e-9 and abs(rho) < 0.1
 
 
+def test_coarse_search_on_a_fine_grid_runs_in_batches_with_the_same_answer(blobs_pair_frames):
+    """n_orient = n_log_radius = 64: the shifts go in several batches (bounded memory), the scan's answer."""
+    from looming.robust.match import coarse_scale_rotation
+
+    cfg = RobustConfig(n_orient=64, n_log_radius=64)
+    a = window_spectrum(blobs_pair_frames[1.0], C, 200, cfg)
+    b = window_spectrum(blobs_pair_frames[1.5], C, 200, cfg)
+    assert coarse_scale_rotation(a, b) == _coarse_by_loop(a, b)
+    assert abs(coarse_scale_rotation(a, b)[0] - math.log(1.5)) <= 0.5 * a.grid.du + 1e-9
+
+
 def test_relative_scale_invariances(blobs_pair_frames):
     """Gain and offset, a roll of the camera about its axis, a shift of a few pixels: same magnification."""
     a, b = blobs_pair_frames[1.0], blobs_pair_frames[1.5]

@@ -176,7 +176,8 @@ class RobustConfig:
         The direct refinement runs for windows smaller than this: every window
         but the 200 px default, where the spectrum alone is accurate on rendered
         textures and the method keeps within 1.5 ms a frame (on KITTI's lead car
-        the refinement halves the error at 64, 128 and 160 px).
+        the refinement takes the error from 14.8 to 7.0 % at 64 px and from 22.5
+        to 11.9 % at 128 px with the true track, tracked from 12.9 to 8.7 % at 160 px).
     direct_history : int
         For windows below ``direct_below_px`` (the direct refinement on), the
         keyframe is renewed when it is this many frames old (instead of ``history``): the alignment's error grows

@@ -230,9 +230,10 @@ def coarse_scale_rotation(spec_a: LogPolarSpectrum, spec_b: LogPolarSpectrum, ma
     """Exhaustive search of ``(s0, rho)`` maximising the correlation of the log-polar spectra.
 
     Shifts along ``u`` are tried every half sample up to ``max_log_scale``;
-    all ``n_orient`` circular shifts along ``phi`` at once by FFT, and all the
-    ``u`` shifts in one batch (a shift keeps the samples of b whose shifted
-    sample of a stays on a's grid, and needs half the band).
+    all ``n_orient`` circular shifts along ``phi`` at once by FFT, and the
+    ``u`` shifts in batches of a quarter million samples (a shift keeps the
+    samples of b whose shifted sample of a stays on a's grid, and needs half
+    the band).  The same answer as a scan over the shifts, which it replaced.
     """
     g = spec_b.grid
     qb = spec_b.q[:, g.band]
@@ -247,21 +248,31 @@ def coarse_scale_rotation(spec_a: LogPolarSpectrum, spec_b: LogPolarSpectrum, ma
     if not use.any():
         return 0.0, 0.0
     x, ok, n_ok, shifts = x[use], ok[use], n_ok[use], shifts[use]
-    m = ok.astype(float)[None, :, :]  # (1, shifts, band)
-    xi = np.clip(x, 0, n_u - 1 - 1e-9)
-    x0 = np.floor(xi).astype(np.intp)
-    fx = xi - x0
-    qa = spec_a.q[:, x0] * (1 - fx) + spec_a.q[:, np.minimum(x0 + 1, n_u - 1)] * fx  # (n_o, shifts, band)
-    cnt = n_o * n_ok
-    qa = (qa - ((qa * m).sum(axis=(0, 2)) / cnt)[None, :, None]) * m
-    qbb = (qb[:, None, :] - ((qb[:, None, :] * m).sum(axis=(0, 2)) / cnt)[None, :, None]) * m
-    # circular cross-correlation along phi, summed over u: c[r, s] = sum qa[i - r, s, :] qb[i, s, :]
-    spec = (np.conj(np.fft.rfft(qa, axis=0)) * np.fft.rfft(qbb, axis=0)).sum(axis=2)
-    cc = np.fft.irfft(spec, n=n_o, axis=0)  # (n_o, shifts)
-    den = np.sqrt((qa * qa).sum(axis=(0, 2)) * (qbb * qbb).sum(axis=(0, 2)))
-    den[~(den > 0)] = 1.0
-    r = np.argmax(cc, axis=0)
-    score = cc[r, np.arange(r.size)] / den
+    # in chunks of shifts, so that a fine grid (n_orient, n_log_radius up to 256) stays within a few MB
+    step = max(1, 250_000 // (n_o * n_b))
+    r = np.zeros(shifts.size, np.intp)
+    score = np.zeros(shifts.size)
+    for i in range(0, shifts.size, step):
+        sl = slice(i, i + step)
+        m = ok[sl].astype(float)[None, :, :]  # (1, shifts, band)
+        xi = np.clip(x[sl], 0, n_u - 1 - 1e-9)
+        x0 = np.floor(xi).astype(np.intp)
+        fx = xi - x0
+        qa = spec_a.q[:, x0] * (1 - fx) + spec_a.q[:, np.minimum(x0 + 1, n_u - 1)] * fx  # (n_o, shifts, band)
+        cnt = n_o * n_ok[sl]
+        qa = (qa - ((qa * m).sum(axis=(0, 2)) / cnt)[None, :, None]) * m
+        qbb = (qb[:, None, :] - ((qb[:, None, :] * m).sum(axis=(0, 2)) / cnt)[None, :, None]) * m
+        # circular cross-correlation along phi, summed over u: c[r, s] = sum qa[i - r, s, :] qb[i, s, :]
+        spec = (np.conj(np.fft.rfft(qa, axis=0)) * np.fft.rfft(qbb, axis=0)).sum(axis=2)
+        cc = np.fft.irfft(spec, n=n_o, axis=0)  # (n_o, shifts)
+        den = np.sqrt((qa * qa).sum(axis=(0, 2)) * (qbb * qbb).sum(axis=(0, 2)))
+        den[~(den > 0)] = 1.0
+        rc = np.argmax(cc, axis=0)
+        r[sl] = rc
+        score[sl] = cc[rc, np.arange(rc.size)] / den
+    score[np.isnan(score)] = -np.inf  # as the scan, which never keeps a NaN score
+    if not (score > -np.inf).any():
+        return 0.0, 0.0
     k = int(np.argmax(score))  # the first of equal scores, as a scan would keep it
     best_rho = int(r[k]) * math.pi / n_o
     rho = best_rho if best_rho <= math.pi / 2 else best_rho - math.pi

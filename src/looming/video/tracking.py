@@ -97,9 +97,10 @@ class TrackerConfig:
         by more than ``fb_max_px`` (False: one pass, half the Lucas-Kanade
         work; the RANSAC fit alone rejects the outliers).
     fallback_patch_px : int
-        When the patch holds too few corners to follow (a small patch on a
-        plain part of the surface), :class:`FixationTracker` tries the step
-        again in a patch this large before it gives the point up; and a lost
+        When a step has too few corners (fewer than ``min_inliers`` found in
+        the patch, or followed by Lucas-Kanade: a small patch on a plain part of
+        the surface, a blurred or partly occluded frame), :class:`FixationTracker`
+        tries it again in a patch this large before it gives the point up; and a lost
         point is re-acquired from the ORB features of a square twice the
         larger of ``patch_px`` and this.  At or below ``patch_px``: no retry.
     """
@@ -127,8 +128,9 @@ class TrackerConfig:
     def __post_init__(self) -> None:
         if self.patch_px < 24:
             raise LoomingError(f"patch_px must be >= 24, got {self.patch_px!r}")
-        if not isinstance(self.fallback_patch_px, (int, np.integer)) or isinstance(self.fallback_patch_px, bool) or self.fallback_patch_px < 0:
+        if not isinstance(self.fallback_patch_px, (int, np.integer)) or isinstance(self.fallback_patch_px, (bool, np.bool_)) or self.fallback_patch_px < 0:
             raise LoomingError(f"fallback_patch_px must be an integer >= 0, got {self.fallback_patch_px!r}")
+        object.__setattr__(self, "fallback_patch_px", int(self.fallback_patch_px))  # a NumPy uint8 would overflow 2 x it
         if self.model not in ("homography", "affine", "similarity"):
             raise LoomingError(f"tracker model must be 'homography', 'affine' or 'similarity', got {self.model!r}")
         if self.min_inliers < 3:
@@ -643,7 +645,7 @@ class FixationTracker:
                 self._keep(gray, step.xy, b, followed)
                 return step
             if step.n_points < cfg.min_inliers and cfg.fallback_patch_px > cfg.patch_px and s.ref_gray is not None:
-                # too few corners in the patch: the same step in the wider one, then the patch again
+                # too few corners found or followed in the patch: the same step in the wider one, then the patch again
                 wide = replace(cfg, patch_px=cfg.fallback_patch_px)
                 a2 = _Patch(s.ref_gray, s.xy, wide)
                 step2, _ = _step(a2, _Patch(gray, s.xy, wide), a2.corners(s.xy, wide), s.xy, wide)
