@@ -52,7 +52,7 @@ from ..core.results import LoomingError, LoomingEstimate
 from ..core.validate import check_int, check_real, check_time, check_xy
 from .calibration import CameraCalibration
 from .context import FrameContext
-from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_patch_px, default_window_px, largest_window_px
+from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_window_px, largest_window_px
 from .tracking import TrackerConfig
 from .virtual import default_crop_px
 
@@ -229,7 +229,6 @@ class VideoLoomingEstimator:
                 raise LoomingError(f"fixation point ({fx:g}, {fy:g}) lies outside the {cam.width} x {cam.height} image")
             self._fixation_spec = (fx, fy)
         self.virtual_fixation = bool(virtual_fixation)
-        self.tracker_config = tracker or TrackerConfig(patch_px=default_patch_px(window_px))
         self.window_margin_px = int(window_margin_px)
         self.n_points = check_int("points", points, 0, 1024)
         if grid is not None:
@@ -248,9 +247,10 @@ class VideoLoomingEstimator:
         crop = default_crop_px(window_px) if crop_px is None else check_int("crop_px", crop_px, window_px)
         self.settings = PointSettings(
             calibration=calibration, window_px=window_px, method=method, options=dict(options),
-            virtual_fixation=self.virtual_fixation, tracker=self.tracker_config, window_margin_px=self.window_margin_px,
+            virtual_fixation=self.virtual_fixation, tracker=tracker, window_margin_px=self.window_margin_px,
             crop_px=crop, refixate=self.refixate, reacquire_frames=check_int("reacquire_frames", reacquire_frames, 0),
         )
+        self.tracker_config = self.settings.tracker  # the window's patch unless a tracker is given
         self.map_window_px = 0
         self.map_settings = self.settings
         if self.n_points or self.grid:

@@ -644,7 +644,7 @@ class FixationTracker:
             if step.valid:
                 self._keep(gray, step.xy, b, followed)
                 return step
-            if step.n_points < cfg.min_inliers and cfg.fallback_patch_px > cfg.patch_px and s.ref_gray is not None:
+            if step.n_points < cfg.min_inliers and cfg.fallback_patch_px > cfg.patch_px:
                 # too few corners found or followed in the patch: the same step in the wider one, then the patch again
                 wide = replace(cfg, patch_px=cfg.fallback_patch_px)
                 a2 = _Patch(s.ref_gray, s.xy, wide)
