@@ -28,84 +28,41 @@ import math
 from pathlib import Path
 
 import numpy as np
+from real_pair_errors import pair_errors  # this folder's script (the scripts run from here)
 
 import looming.robust.direct as direct
 import looming.robust.method as robust_method
 from looming.core.image import to_gray_float
-from looming.evaluation.real import evaluate, load_sequence
-from looming.robust.config import RobustConfig
+from looming.evaluation.real import MIN_LOOMING_PER_S, evaluate, load_sequence
 
 DEFAULT = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "kitti_leadcar"
 DEFAULT_MASKS = "0 1 0 1;0 0.8 0 1;0 0.75 0 1;0 0.7 0 1;0 1 0 0.8;0 1 0 0.7;0.2 1 0 1"
 
 
-def _masked(tpl: direct.DirectTemplate | None, mask: tuple[float, float, float, float]) -> direct.DirectTemplate | None:
-    if tpl is None:
-        return None
+def masked_template(mask: tuple[float, float, float, float]):
+    """:func:`looming.robust.direct.direct_template` with zero weight outside ``mask``."""
     x0, x1, y0, y1 = mask
-    g = tpl.t.shape[0]
-    inside = ((tpl.dx >= (x0 - 0.5) * g) & (tpl.dx <= (x1 - 0.5) * g) & (tpl.dy >= (y0 - 0.5) * g) & (tpl.dy <= (y1 - 0.5) * g))
-    w0 = (tpl.w0 * inside).astype(np.float32)
-    gy, gx = np.gradient(tpl.t)
-    gm = (gx * gx + gy * gy).ravel()
-    if tpl.sel is not None:
-        gm = gm[tpl.sel]
-    return dataclasses.replace(tpl, w0=w0, info=(w0 * gm).astype(np.float32))
+
+    def template(gray, xy, window_px, cfg):
+        tpl = direct.direct_template(gray, xy, window_px, cfg)
+        if tpl is None:
+            return None
+        g = tpl.t.shape[0]
+        inside = (tpl.dx >= (x0 - 0.5) * g) & (tpl.dx <= (x1 - 0.5) * g) & (tpl.dy >= (y0 - 0.5) * g) & (tpl.dy <= (y1 - 0.5) * g)
+        return dataclasses.replace(tpl, w0=(tpl.w0 * inside).astype(np.float32), info=(tpl.info * inside).astype(np.float32))
+
+    return template
 
 
 @contextlib.contextmanager
-def masked_templates(mask: tuple[float, float, float, float]):
-    """Within the block, the robust method's direct templates carry ``mask``."""
+def masked_templates(template):
+    """Within the block, the robust method makes its direct templates with ``template``."""
     original = robust_method.direct_template
-
-    def template(gray, xy, window_px, cfg):
-        return _masked(original(gray, xy, window_px, cfg), mask)
-
     robust_method.direct_template = template
     try:
         yield
     finally:
         robust_method.direct_template = original
-
-
-def pair_bias(seq, point, mask, window_px: int, lag: int = 4, frames: int = 45) -> tuple[float, float, float, int]:
-    """Median relative error of the log scale along x, along y and of the mean, over pairs ``lag`` apart."""
-    cfg = RobustConfig()
-    cam = seq.camera
-    got: dict[str, tuple] = {}
-    original = direct._align
-
-    def align(*a, **k):
-        r = original(*a, **k)
-        got["A"] = None if r is None else r[0]
-        return r
-
-    direct._align = align
-    ex, ey, ed = [], [], []
-    try:
-        R, uv = np.asarray(point.range_m), np.asarray(point.uv)
-        imgs = {}
-        for j in range(0, min(frames, seq.n_frames) - lag):
-            k = j + lag
-            for i in (j, k):
-                if i not in imgs:
-                    imgs[i] = to_gray_float(seq.frames[i])
-            tpl = _masked(direct.direct_template(imgs[j], uv[j], window_px, cfg), mask)
-            if tpl is None:
-                continue
-            tr = math.log(R[j] / R[k])
-            off = cam.log_sec(uv[k]) - cam.log_sec(uv[j])
-            s, c = direct.direct_log_scale(tpl, imgs[k], uv[k], 0.8 * tr, 0.0, cfg)
-            if not (math.isfinite(s) and c >= cfg.direct_min_corr) or got.get("A") is None:
-                continue
-            a11, a12, a21, a22 = got["A"]
-            ed.append((s - off - tr) / tr)
-            ex.append((math.log(math.hypot(a11, a21)) - off - tr) / tr)
-            ey.append((math.log(math.hypot(a12, a22)) - off - tr) / tr)
-    finally:
-        direct._align = original
-    med = lambda e: float(np.median(e)) if e else math.nan  # noqa: E731
-    return med(ex), med(ey), med(ed), len(ed)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -128,21 +85,25 @@ def main(argv: list[str] | None = None) -> int:
         print("error: every mask needs 0 <= x0 < x1 <= 1 and 0 <= y0 < y1 <= 1")
         return 2
     seq = load_sequence(args.sequence, point_ids=ids)
+    gray = [to_gray_float(f) for f in seq.frames]
     print(f"{seq.name}, {args.window_px} px window, mode given; the direct refinement's weights masked")
     print("| point | mask x0 x1 y0 y1 | median rel. err | median signed | pairs at lag 4: x / y / mean bias | pairs accepted |")
     print("| ---: | --- | ---: | ---: | --- | ---: |")
     for p in seq.points:
         sub = dataclasses.replace(seq, points=[p])
         for m in masks:
-            with masked_templates(m):
+            template = masked_template(m)
+            with masked_templates(template):
                 d = evaluate([sub], ["robust"], args.window_px, ["given"], keep_series=True)
             row = d["rows"][0]
             s = row["series"]
             tr = np.array(s["truth"], float)
             es = np.array([np.nan if v is None else v for v in s["estimate"]], float)
-            sel = (np.abs(tr) >= 0.02) & np.isfinite(es)
+            sel = (np.abs(tr) >= MIN_LOOMING_PER_S) & np.isfinite(es)
             signed = float(np.median((es[sel] - tr[sel]) / np.abs(tr[sel]))) if sel.any() else math.nan
-            bx, by, bd, n = pair_bias(seq, p, m, args.window_px)
+            errs, _ = pair_errors(seq, gray, p, 4, args.window_px, 45, template)
+            bd, bx, by = (float(np.median([e[i] for e in errs])) if errs else math.nan for i in range(3))
+            n = len(errs)
             err = row["median_rel_err"]
             print(f"| {p.id} | {' '.join(f'{v:g}' for v in m)} | {'none' if err is None else f'{err * 100:.1f} %'} | {signed * 100:+.1f} % | "
                   f"{bx * 100:+.1f} / {by * 100:+.1f} / {bd * 100:+.1f} % | {n} |")
