@@ -25,7 +25,7 @@ import numpy as np
 
 from .results import LoomingError
 
-__all__ = ["SCHEMES", "looming_from_log_scale", "log_scale_from_looming", "looming_from_log_range_ratios", "fit_looming", "fit_looming_track"]
+__all__ = ["SCHEMES", "looming_from_log_scale", "log_scale_from_looming", "looming_from_log_range_ratios", "fit_looming", "fit_looming_track", "causal_looming_track"]
 
 SCHEMES = ("constant_speed", "second_order", "backward")
 
@@ -310,3 +310,44 @@ def _fit_track_line(t: list[float], y: list[float], t_now_s: float, outlier_sigm
         if not math.isfinite(L):
             return math.nan, math.nan, np.array(w)
     return L, 0.0, np.array(w)
+
+
+def causal_looming_track(
+    t_s: np.ndarray | list[float], log_range: np.ndarray | list[float], frames: int = 4, recency: float = 0.6
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The causal temporal fit of the robust method applied to a whole track of log ranges.
+
+    ``log_range[k] = ln(R_0 / R(t_k))`` (any offset; NaN for a frame without one).
+    Each frame's looming is fitted, as the robust method does at that frame, to
+    the finite frames among the last ``frames`` up to it
+    (:func:`fit_looming_track`, constant speed, Huber-weighted, ``recency``).
+    Fed the *true* ranges of a labelled sequence, it gives the floor of that
+    fit on the sequence: the error that its lag and the truth's own jitter
+    cost, whatever the measurement.
+
+    Returns
+    -------
+    (looming_per_s, std_per_s, latency_s)
+        Arrays of the track's length; NaN where fewer than two finite frames
+        are in reach.  ``std_per_s`` is NaN (this fit states none);
+        ``latency_s`` is the centroid age of the fit's weights.
+    """
+    t = np.asarray(t_s, dtype=float).ravel()
+    y = np.asarray(log_range, dtype=float).ravel()
+    if t.shape != y.shape:
+        raise LoomingError(f"t_s and log_range differ in length ({t.size} and {y.size})")
+    if frames < 2:
+        raise LoomingError(f"frames must be >= 2, got {frames!r}")
+    n = t.size
+    L, sd, lat = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
+    for k in range(n):
+        lo = max(0, k - frames + 1)
+        tt, yy = t[lo : k + 1], y[lo : k + 1]
+        ok = np.isfinite(tt) & np.isfinite(yy)
+        if ok.sum() < 2:
+            continue
+        Lk, _, w = fit_looming_track(tt[ok], yy[ok], float(t[k]), "constant_speed", recency=recency)
+        L[k] = Lk
+        if math.isfinite(Lk) and w.size and float(w.sum()) > 0:
+            lat[k] = float(w @ (t[k] - tt[ok])) / float(w.sum())
+    return L, sd, lat

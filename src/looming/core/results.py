@@ -99,6 +99,17 @@ class LoomingEstimate:
         :class:`looming.LoomingEstimator`; NaN when invalid.
     method : str
         Name of the method that produced the estimate.
+    looming_std_per_s : float
+        The estimate's standard error (1 sigma, 1/s), from the method's own
+        fit: the truth lies within ``looming_per_s +- 2 looming_std_per_s``
+        in about 95 % of frames when the method's noise model holds.  NaN when
+        the method states none (or when invalid).
+    latency_s : float
+        How old the information behind the estimate is, in seconds: the
+        centroid of the weights the temporal fit gives the frames, from the
+        newest one (0 for an estimate from the newest frame alone; at a
+        changing looming the estimate is about the truth this long ago).
+        NaN when the method states none (or when invalid).
     extras : dict
         Method-specific diagnostics, JSON-serialisable (e.g. the paper's count
         ``gamma_per_px``, the robust method's spectral correlation).
@@ -115,6 +126,8 @@ class LoomingEstimate:
     log_scale_step: float = math.nan
     method: str = ""
     extras: dict[str, Any] = field(default_factory=dict)
+    looming_std_per_s: float = math.nan
+    latency_s: float = math.nan
 
     @property
     def ttc_s(self) -> float:
