@@ -22,7 +22,9 @@ from .image import gray_frame
 from .kinematics import log_scale_from_looming
 from .methods import DEFAULT_METHOD, make_method, parse_method_spec
 from .results import LoomingError, LoomingEstimate
-from .validate import check_int, check_optional_rate, check_time, check_xy
+import inspect
+
+from .validate import check_int, check_optional_angular_velocity, check_optional_rate, check_time, check_xy
 
 __all__ = ["LoomingEstimator", "finish_estimate", "MIN_FRAME_INTERVAL_S", "MAX_ABS_LOOMING_PER_S"]
 
@@ -94,6 +96,8 @@ class LoomingEstimator:
         self.method_name = name
         self.method = make_method(name, camera, window_px, **{**spec_options, **options})
         self._last_t: float | None = None
+        # whether the method reads a gyro (its update takes angular_velocity_rad_s)
+        self.uses_gyro = "angular_velocity_rad_s" in inspect.signature(self.method.update).parameters
 
     def reset(self) -> None:
         """Forget every frame (the next one starts a new run)."""
@@ -106,6 +110,7 @@ class LoomingEstimator:
         t_s: float,
         fixation_xy: tuple[float, float] | None = None,
         slant_rate_rad_s: float | None = None,
+        angular_velocity_rad_s: tuple[float, float, float] | None = None,
     ) -> LoomingEstimate:
         """Process one frame taken at ``t_s`` seconds (strictly increasing).
 
@@ -120,9 +125,15 @@ class LoomingEstimator:
         slant_rate_rad_s : float, optional
             An external slant rate (gyro/encoder, rad/s) for eq. (13) instead of
             the image's.
+        angular_velocity_rad_s : (float, float, float), optional
+            The camera's angular velocity at this frame, in its own frame (x
+            right, y down, z along the optical axis), rad/s: what a gyro fixed to
+            the camera reads.  Methods that read it (:attr:`uses_gyro`) use it;
+            the others ignore it.
         """
         t_s = check_time(t_s, self._last_t)
         rate = check_optional_rate("slant_rate_rad_s", slant_rate_rad_s)
+        gyro = check_optional_angular_velocity("angular_velocity_rad_s", angular_velocity_rad_s)
         if rate is not None and abs(rate) > 1e3:
             raise LoomingError(f"slant_rate_rad_s must be a physical rate (|rate| <= 1000 rad/s), got {rate!r}")
         fix = self.camera.principal_point if fixation_xy is None else check_xy("fixation_xy", fixation_xy)
@@ -134,4 +145,6 @@ class LoomingEstimator:
         if dt is not None and dt < MIN_FRAME_INTERVAL_S:
             self.method.reset()
             return LoomingEstimate.invalid(t_s, f"frames {dt:.3g} s apart are too close to difference (< {MIN_FRAME_INTERVAL_S:g} s)", self.method_name)
+        if self.uses_gyro:
+            return finish_estimate(self.method.update(gray, t_s, fix, rate, angular_velocity_rad_s=gyro), dt)
         return finish_estimate(self.method.update(gray, t_s, fix, rate), dt)

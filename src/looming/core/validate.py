@@ -99,6 +99,23 @@ def check_optional_rate(name: str, value: Any) -> float | None:
     return None if value is None else check_real(name, value)
 
 
+def check_optional_angular_velocity(name: str, value: Any, limit_rad_s: float = 100.0) -> tuple[float, float, float] | None:
+    """An optional angular velocity (a gyro's reading, rad/s): None or three finite numbers, each
+    of magnitude at most ``limit_rad_s`` (100 rad/s: beyond any hand or vehicle)."""
+    if value is None:
+        return None
+    try:
+        n = len(value)
+    except TypeError:
+        raise LoomingError(f"{name} must be three numbers (wx, wy, wz) in rad/s, got {value!r}") from None
+    if isinstance(value, (str, bytes)) or n != 3:
+        raise LoomingError(f"{name} must be three numbers (wx, wy, wz) in rad/s, got {value!r}")
+    w = tuple(check_real(f"{name}[{i}]", value[i]) for i in range(3))
+    if max(abs(v) for v in w) > limit_rad_s:
+        raise LoomingError(f"{name} must be a physical rate (each |w| <= {limit_rad_s:g} rad/s), got {w!r}")
+    return w  # type: ignore[return-value]
+
+
 def check_choice(name: str, value: Any, choices: tuple[str, ...] | list[str]) -> str:
     if not isinstance(value, str) or value not in choices:
         raise LoomingError(f"{name} must be one of {', '.join(map(str, choices))}, got {value!r}")

@@ -283,7 +283,8 @@ class RobustMethod:
         return math.isfinite(self._rotation_rate) and abs(self._rotation_rate * x_next) > cfg.max_baseline_rotation_rad
 
     # -- the stream ----------------------------------------------------------
-    def update(self, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], slant_rate_rad_s: float | None) -> LoomingEstimate:
+    def update(self, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], slant_rate_rad_s: float | None,
+               angular_velocity_rad_s: tuple[float, float, float] | None = None) -> LoomingEstimate:
         cfg, n = self.config, self.window_px
         rate = None if slant_rate_rad_s is None else float(slant_rate_rad_s)
         # 1. the spectra, enlarged by the magnification predicted since the keyframe
