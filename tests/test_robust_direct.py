@@ -25,11 +25,18 @@ def _texture_image(name: str, size: int = 320, seed_px: int = 0) -> np.ndarray:
 
 
 def _magnified(img: np.ndarray, m: float, centre: tuple[float, float], rot_rad: float = 0.0, shift=(0.0, 0.0)) -> np.ndarray:
-    """``img`` magnified by ``m`` (and turned) about ``centre``, then shifted: b(c + s + m R (x - c)) = a(x)."""
+    """``img`` magnified by ``m`` (and turned) about ``centre``, then shifted: b(c + s + m R (x - c)) = a(x),
+    by quintic B-spline interpolation (not the cubic one under test, and not OpenCV's bicubic,
+    which moves content 1.36 times too far near whole-pixel positions)."""
+    from scipy import ndimage
+
     c, s = math.cos(rot_rad), math.sin(rot_rad)
     a = np.array([[m * c, -m * s], [m * s, m * c]])
     t = np.array(centre) + np.array(shift) - a @ np.array(centre)
-    return cv2.warpAffine(img, np.hstack([a, t[:, None]]), img.shape[::-1], flags=cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
+    ai = np.linalg.inv(a)  # output pixel x -> input a^-1 (x - t), in (row, col) order for ndimage
+    mat = ai[::-1, ::-1]
+    off = -(ai @ t)[::-1]
+    return ndimage.affine_transform(np.asarray(img, np.float64), mat, offset=off, order=5, mode="mirror").astype(np.float32)
 
 
 @pytest.mark.parametrize("texture", ["gravel", "brick", "grass"])
@@ -178,3 +185,23 @@ def test_direct_refinement_and_track_are_used_below_direct_below_px_only():
     assert LoomingEstimator(cam, 200, method="robust:direct_below_px=256").method._direct
     with pytest.raises(LoomingError, match="fusion_source"):
         RobustConfig(fusion_source="frames")
+
+
+@pytest.mark.parametrize("texture", ["gravel", "grass"])
+@pytest.mark.parametrize("m", [1.005, 1.01])
+def test_direct_alignment_is_unbiased_at_the_small_magnifications_of_a_fast_camera(texture, m):
+    """Exactly rendered (box-integrated) planes 0.5-1 % apart in range, the change of one or a few
+    frames at 30 Hz: the B-spline sampling reads the magnification within 3 % of itself (OpenCV's
+    bicubic kernel, which moves content 1.36 times too far near whole-pixel positions, read these
+    pairs 7-15 % low)."""
+    from looming.core.geometry import plane_from_slant_tilt
+    from looming.synthetic.render import render_plane
+
+    cam = Camera(256, 256, 400.0)
+    tex = load_texture(texture)
+    a = render_plane(cam, tex, plane_from_slant_tilt(1000.0), supersample=4)
+    b = render_plane(cam, tex, plane_from_slant_tilt(1000.0 / m), supersample=4)
+    c = (127.5, 127.5)
+    s, corr = direct_log_scale(direct_template(a, c, 64, CFG), b, c, math.log(m), 0.0, CFG)
+    assert corr > 0.95
+    assert abs(s / math.log(m) - 1.0) < 0.03, (s, math.log(m))

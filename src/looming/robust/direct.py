@@ -25,9 +25,17 @@ within ``direct_max_change`` of the spectral one, else the spectral value
 stands (dynamic texture, a reflection that moves, a blurred frame).
 
 The template is the keyframe's own pixels (no interpolation, whose smoothing
-would depend on the sub-pixel phase); the frame is sampled by cubic
-interpolation and blurred by ``m`` times the template's blur (the same blur
-on the surface in both).  At most ``direct_max_pixels`` pixels are used, those
+would depend on the sub-pixel phase); the frame is blurred by ``m`` times the
+template's blur (the same blur on the surface in both) and sampled by cubic
+B-spline interpolation (the crop prefiltered once, :func:`scipy.ndimage.spline_filter`,
+then :func:`scipy.ndimage.map_coordinates`).  The interpolator matters at the
+small magnifications of a fast camera: OpenCV's bicubic kernel (Keys, ``a =
+-0.75``) does not reproduce a linear ramp (at sub-pixel phase 0.1 it moves the
+content by 0.136 px), so under a magnification of 0.2-1 % every sampled
+position near the grid's own moves 1.36 times too far and the fitted scale
+read 8-22 % low on real texture (Catmull-Rom, ``a = -0.5``, read 15-25 % high:
+its smoothing depends on the phase); the prefiltered B-spline is within 0-3.5 %
+from 0.5 % magnification on (``tests/test_robust_direct.py``).  At most ``direct_max_pixels`` pixels are used, those
 with the most information (Hann weight times squared gradient), and windows
 larger than ``direct_max_px`` are aligned on a pyramid level (each level
 halves the image with ``cv2.pyrDown``).
@@ -45,12 +53,12 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from .config import RobustConfig
 
 __all__ = ["DirectTemplate", "direct_template", "direct_log_scale"]
 
-_INTERP = cv2.INTER_CUBIC
 #: The blur a camera and its pixels fix in the image (Gaussian sigma, px): a pixel's box alone is 0.29.
 _FIXED_BLUR_PX = 0.5
 #: The least robust scale of the residual (grey, 0..1): a quarter of an 8-bit level.
@@ -153,10 +161,16 @@ def direct_template(gray: np.ndarray, xy: tuple[float, float], window_px: int, c
     return DirectTemplate(t, w0, jt, fx, fy, level, delta, edges, (w0 * gm).astype(np.float32), tv, sel)
 
 
-def _warp(img: np.ndarray, px: float, py: float, A: tuple[float, float, float, float], t: tuple[float, float], g: int,
+def _spline(img: np.ndarray) -> np.ndarray:
+    """Cubic B-spline coefficients of a crop (for :func:`_warp`)."""
+    return ndimage.spline_filter(np.ascontiguousarray(img, dtype=np.float32), order=3, mode="mirror", output=np.float32)
+
+
+def _warp(coef: np.ndarray, px: float, py: float, A: tuple[float, float, float, float], t: tuple[float, float], g: int,
           sel: np.ndarray | None = None) -> np.ndarray | None:
-    """The image sampled at ``(px, py) + A (d + t)`` over the template's ``g x g`` grid, flattened
-    (None: the grid's corners leave the crop)."""
+    """The crop (given by its B-spline coefficients, :func:`_spline`) sampled at ``(px, py) + A (d + t)``
+    over the template's ``g x g`` grid, flattened, or at the pixels ``sel`` of it (None: the grid's
+    corners leave the crop)."""
     a11, a12, a21, a22 = A
     h = (g - 1) / 2.0
     # grid index i -> d = i - h: source = A i + (p + A (t - h))
@@ -165,11 +179,26 @@ def _warp(img: np.ndarray, px: float, py: float, A: tuple[float, float, float, f
     e = g - 1.0
     xs = (bx, bx + a11 * e, bx + a12 * e, bx + (a11 + a12) * e)
     ys = (by, by + a21 * e, by + a22 * e, by + (a21 + a22) * e)
-    if min(xs) < 0.0 or min(ys) < 0.0 or max(xs) > img.shape[1] - 1.0 or max(ys) > img.shape[0] - 1.0:
+    if min(xs) < 0.0 or min(ys) < 0.0 or max(xs) > coef.shape[1] - 1.0 or max(ys) > coef.shape[0] - 1.0:
         return None
-    m = np.array([[a11, a12, bx], [a21, a22, by]])
-    out = cv2.warpAffine(img, m, (g, g), flags=_INTERP | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REPLICATE).ravel()
-    return out if sel is None else out[sel]
+    ii, jj = _grid_ij(g)
+    if sel is not None:
+        ii, jj = ii[sel], jj[sel]
+    X = bx + a11 * ii + a12 * jj
+    Y = by + a21 * ii + a22 * jj
+    return ndimage.map_coordinates(coef, [Y, X], order=3, prefilter=False, mode="mirror")
+
+
+_GRIDS: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+
+def _grid_ij(g: int) -> tuple[np.ndarray, np.ndarray]:
+    """Column and row indices of a ``g x g`` grid, flattened (cached)."""
+    if g not in _GRIDS:
+        i = np.arange(g, dtype=np.float64)
+        ii, jj = np.meshgrid(i, i)
+        _GRIDS[g] = (ii.ravel(), jj.ravel())
+    return _GRIDS[g]
 
 
 def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[float, float, float, float],
@@ -261,6 +290,7 @@ def direct_log_scale(
     if crop is None:
         return math.nan, math.nan
     img, px, py = crop
+    img = _spline(img)
     c, s = math.cos(rotation_rad), math.sin(rotation_rad)
     A0 = (m0 * c, -m0 * s, m0 * s, m0 * c)
     r2 = tpl.dx * tpl.dx + tpl.dy * tpl.dy
