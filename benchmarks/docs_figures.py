@@ -277,7 +277,7 @@ def real_section() -> dict:
     res = evaluate([load_sequence(src)], methods, 64, ["given", "tracked"], keep_series=True)
     series = {(r["sequence"], r["method"], r["point"], r["mode"]): r.pop("series") for r in res["rows"]}
     with tempfile.TemporaryDirectory() as tmp:
-        for p in plot_real_points({k: v for k, v in series.items() if k[2] == 1 and k[3] == "given"}, tmp):
+        for p in plot_real_points({k: v for k, v in series.items() if k[2] == 1 and k[3] in ("given", "reference")}, tmp):  # with the truth-causal reference
             (IMG / "real_kitti_point1_given.png").write_bytes(Path(p).read_bytes())
     plot_real_summary(res, IMG / "real_kitti_summary.png")
     return {"command": "looming evaluate ../shared/data/real/kitti_leadcar --methods " + ",".join(methods) + " --mode both --window-px 64", **res}

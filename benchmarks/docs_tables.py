@@ -238,7 +238,8 @@ def real_table(doc: dict) -> str | None:
     if not sec or "rows" not in sec:
         return None
     rows, summ = sec["rows"], sec["summary"]
-    methods = list(dict.fromkeys(r["method"] for r in rows))
+    # the truth-causal reference (mode "reference", looming.evaluation.real.REFERENCE) depends on no mode: its own line
+    methods = list(dict.fromkeys(r["method"] for r in rows if r["mode"] != "reference"))
     out = ["| method | true track, per point | pooled | false alarms (still frames) | tracked, pooled | tracked, false alarms |", "| --- | --- | ---: | ---: | ---: | ---: |"]
 
     def p(v: float | None) -> str:
@@ -249,6 +250,12 @@ def real_table(doc: dict) -> str | None:
         per = " / ".join(p(r["median_rel_err"]) for r in given)
         g, t = summ.get(f"{m}/given", {}), summ.get(f"{m}/tracked", {})
         out.append(f"| {m} | {per} | {p(g.get('median_rel_err'))} | {p(g.get('false_alarm_rate'))} | {p(t.get('median_rel_err'))} | {p(t.get('false_alarm_rate'))} |")
+    ref = sorted((r for r in rows if r["mode"] == "reference"), key=lambda r: r["point"])
+    if ref:
+        s = summ.get(ref[0]["method"], {})
+        per = " / ".join(p(r["median_rel_err"]) for r in ref)
+        pooled, fa = p(s.get("median_rel_err")), p(s.get("false_alarm_rate"))
+        out.append(f"| {ref[0]['method']} (reference: the true ranges through the causal fit, either mode) | {per} | {pooled} | {fa} | {pooled} | {fa} |")
     return "\n".join(out) + f"\n\n(`{sec['command']}`; {_made(sec)}.)"
 
 

@@ -13,15 +13,29 @@ import pytest
 
 from looming import Camera, LoomingEstimator
 from looming.cli import main
-from looming.core.kinematics import fit_looming
+from looming.core.kinematics import causal_looming_track, fit_looming
 from looming.evaluation import bench as b
-from looming.evaluation.real import evaluate, frame_scores, load_sequence, run_point, score_series
+from looming.evaluation.metrics import TSTTC_BUCKETS, tsttc_frame_errors, tsttc_scores, tsttc_ttc, within_2sigma
+from looming.evaluation.real import (
+    REFERENCE,
+    best_methods,
+    evaluate,
+    frame_scores,
+    load_sequence,
+    run_point,
+    run_reference,
+    score_series,
+    sequence_window_px,
+    tracked_mode_takes_gyro,
+)
+from looming.evaluation.reports import real_table_markdown
 from looming.synthetic.conditions import bench_sequences
 from looming.synthetic.scenes import ApproachScene
 from looming.video.estimator import VideoLoomingEstimator
 from looming.video.tracking import TrackerConfig
 
-KITTI = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "kitti_leadcar"
+REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
+KITTI = REAL / "kitti_leadcar"
 
 
 def kitti_or_skip() -> Path:
@@ -193,6 +207,16 @@ def test_bad_sequence_folders_are_one_line_errors(tmp_path, capsys):
     ({"focal_px": [0, 0]}, "focal_px must be positive"),
     ({"principal_point_px": [1.0, None]}, "principal_point_px[1] must be a number"),
     ({"first_uv": None}, "no position in the first frame"),
+    ({"window_px": 8}, "window_px must be >= 16 pixels, got 8"),
+    ({"window_px": "64"}, "window_px must be an integer number of pixels"),
+    ({"window_px": 64.5}, "window_px must be an integer number of pixels"),
+    ({"window_px": True}, "window_px must be an integer number of pixels"),
+    ({"window_px": 48}, "window_px=48 does not fit in the 60 x 40 frames"),
+    ({"window_px": 48, "width": 60, "height": 40}, "window_px=48 does not fit in the 60 x 40 frames"),
+    ({"angular_velocity_rad_s": [[0.0, 0.0, 0.0]]}, "angular_velocity_rad_s must have one entry per frame (3), got 1"),
+    ({"angular_velocity_rad_s": [[0.0, 0.0]] * 3}, "angular_velocity_rad_s[0] must be three numbers"),
+    ({"angular_velocity_rad_s": [[0.0, 0.0, 0.0], None, [0.0, 1e3, 0.0]]}, "angular_velocity_rad_s[2] must be a physical rate"),
+    ({"angular_velocity_rad_s": {"w": 1}}, "angular_velocity_rad_s must be a list"),
 ])
 def test_malformed_truth_files_are_one_line_errors(tmp_path, capsys, patch, needle):
     import cv2
@@ -272,21 +296,29 @@ def test_evaluate_command_on_kitti_writes_table_json_and_plots(tmp_path, capsys)
     rc = main(["evaluate", str(src), "--methods", "robust,paper", "--max-frames", "6", "--points", "0,2", "--mode", "both", "--json", "--out", str(out)])
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
-    assert {(r["method"], r["mode"]) for r in d["rows"]} == {(m, md) for m in ("robust", "paper") for md in ("given", "tracked")}
-    assert set(d["rows"][0]) >= {"sequence", "method", "point", "mode", "median_rel_err", "mid_1e4", "valid_fraction", "false_alarm_rate"}
-    assert set(d["summary"]) == {"robust/given", "paper/given", "robust/tracked", "paper/tracked"}
-    assert set(d["summary"]["robust/given"]) == {"median_rel_err", "mid_1e4", "valid_fraction", "false_alarm_rate"}
+    assert {(r["method"], r["mode"]) for r in d["rows"]} == {(m, md) for m in ("robust", "paper") for md in ("given", "tracked")} | {("truth-causal", "reference")}
+    assert set(d["rows"][0]) >= {"sequence", "method", "point", "mode", "median_rel_err", "mid_1e4", "valid_fraction", "false_alarm_rate",
+                                 "window_px", "gyro", "tsttc_mid_1e4", "tsttc_rte", "tsttc_buckets", "median_latency_s", "within_2sigma"}
+    assert set(d["summary"]) == {"robust/given", "paper/given", "robust/tracked", "paper/tracked", "truth-causal"}
+    assert set(d["summary"]["robust/given"]) >= {"median_rel_err", "mid_1e4", "valid_fraction", "false_alarm_rate", "tsttc_mid_1e4", "tsttc_rte",
+                                                 "tsttc_buckets", "median_latency_s", "within_2sigma"}
+    assert all(r["window_px"] == 64 and r["gyro"] is False for r in d["rows"] if not r["reference"])  # KITTI's truth.json: 64
+    assert [q["sequence"] for q in d["sequences"]] == ["kitti_leadcar"] and d["sequences"][0]["window_px"] == 64
     names = sorted(p.name for p in out.iterdir())
-    assert "evaluate.json" in names and "evaluate.md" in names and "summary.png" in names
+    assert "evaluate.json" in names and "evaluate.md" in names and "summary.png" in names and "kitti_leadcar_all_points.png" in names
     assert {r["point"] for r in d["rows"]} == {0, 2}
     assert sum(n.endswith("_given.png") for n in names) == 2 and sum(n.endswith("_tracked.png") for n in names) == 2
+    assert not any(n.endswith("_reference.png") for n in names)
     assert json.loads((out / "evaluate.json").read_text()) == d
+    md = (out / "evaluate.md").read_text()
+    assert "### kitti_leadcar" in md and "### Pooled over 1 sequence" in md and "### Every row" in md and "T 0..3 s" in md
 
 
 def test_evaluate_in_python_matches_the_cli_rows():
     seq = load_sequence(kitti_or_skip(), max_frames=8)
     res = evaluate([seq], ["robust"], 64, ["given"])
-    assert len(res["rows"]) == len(seq.points) and res["summary"]["robust"]["valid_fraction"] > 0
+    assert len(res["rows"]) == 2 * len(seq.points) and res["summary"]["robust"]["valid_fraction"] > 0  # and the reference's
+    assert res["summary"]["robust"] == res["sequences"][0]["summary"]["robust"]  # one sequence: the pooled summary is its own
     json.dumps(res, allow_nan=False)  # JSON as it stands
     assert Camera(seq.camera.width, seq.camera.height, seq.camera.focal_px) is not None
 
@@ -301,3 +333,236 @@ def test_bench_runs_real_sequences_beside_the_rendered_conditions(capsys):
     real = rows[1]
     assert real["n_frames"] == 77 * 4 and real["false_alarm_rate"] is not None and real["ms_per_frame"] > 0
     assert main(["bench", "--methods", "paper", "--real", "/no/such/folder"]) == 2
+
+
+# --- the TSTTC scores, the stated uncertainty, the window, the reference, the gyro ------------
+
+
+def test_tsttc_scores_by_hand():
+    s_ = lambda T: math.log(T / (T + 0.1))  # noqa: E731
+    # T_est = 2 s and 4 s against T_true = 4 s: MiD and RTE by hand, both in the 3..6 bucket
+    e = tsttc_frame_errors([0.5, 0.25, np.nan], [0.25, 0.25, 0.25])  # the invalid frame is not scored
+    sc = tsttc_scores(e["mid"], e["rte"], e["ttc_true_s"])
+    assert sc["tsttc_frames"] == 2 and sc["tsttc_mid_undefined"] == 0
+    assert sc["tsttc_mid_1e4"] == pytest.approx(0.5 * 1e4 * abs(s_(2.0) - s_(4.0)), rel=1e-12)
+    assert sc["tsttc_rte"] == pytest.approx(0.25, rel=1e-12)
+    assert sc["tsttc_buckets"]["3..6"] == {"frames": 2, "mid_1e4": pytest.approx(sc["tsttc_mid_1e4"]), "rte": pytest.approx(0.25)}
+    assert sc["tsttc_buckets"]["0..3"] == {"frames": 0, "mid_1e4": None, "rte": None}
+    # clipping at +-20 s: 100 s and 50 s both read 20 s (no error); L = 0 reads +20 s; receding is negative
+    assert list(tsttc_ttc([0.01, 0.02, 0.0, -0.01, -0.5, 4.0])) == [20.0, 20.0, 20.0, -20.0, -2.0, 0.25]
+    e = tsttc_frame_errors([0.01, 0.0, -0.01], [0.02, 0.02, 0.01])
+    assert list(e["rte"]) == [0.0, 0.0, 2.0]  # |-20 - 20| / 20
+    assert e["mid"][:2].tolist() == [0.0, 0.0] and e["mid"][2] == pytest.approx(1e4 * abs(s_(-20.0) - s_(20.0)))
+    # buckets of the clipped true T: ends as documented, every frame in exactly one
+    true_L = np.array([-0.1, -0.01, 1.0, 1 / 3, 0.2, 0.1, 0.01, 0.001, 1 / 6])
+    T = tsttc_ttc(true_L)  # -10, -20, 1, 3, 5, 10, 20, 20, 6
+    e = tsttc_frame_errors(true_L * 1.1, true_L)
+    sc = tsttc_scores(e["mid"], e["rte"], e["ttc_true_s"])
+    got = {lab: sc["tsttc_buckets"][lab]["frames"] for lab, _, _ in TSTTC_BUCKETS}
+    assert got == {"-20..0": 2, "0..3": 1, "3..6": 2, "6..20": 4}, (T, got)
+    assert sum(got.values()) == sc["tsttc_frames"] == 9
+    assert sc["tsttc_buckets"]["0..3"]["rte"] == pytest.approx(abs(1 / 1.1 - 1.0))  # T_est = 1/1.1 s
+    # an estimate receding faster than 10/s has no ln s: left out of MiD only, and counted
+    e = tsttc_frame_errors([-20.0, 0.25], [0.25, 0.25])
+    sc = tsttc_scores(e["mid"], e["rte"], e["ttc_true_s"])
+    assert sc["tsttc_mid_undefined"] == 1 and sc["tsttc_mid_1e4"] == 0.0
+    assert sc["tsttc_rte"] == pytest.approx(0.5 * abs(-0.05 - 4.0) / 4.0)
+    # the same through a row's scores
+    row = score_series(np.array([np.nan, 0.5, 0.25]), np.array([0.25, 0.25, 0.25]), np.arange(3) * 0.1)
+    assert row["tsttc_rte"] == pytest.approx(0.25) and row["tsttc_frames"] == 2 and row["tsttc_buckets"]["3..6"]["frames"] == 2
+
+
+def test_within_2sigma_by_hand():
+    est = np.array([0.1, 0.1, 0.1, np.nan, 0.1])
+    std = np.array([0.01, 0.01, np.nan, 0.01, 0.001])
+    true = np.array([0.115, 0.125, 0.1, 0.1, 0.1])
+    assert within_2sigma(est, std, true) == (pytest.approx(2 / 3), 3)  # frames 0, 1 and 4 state a sigma and are valid
+    assert within_2sigma(est, None, true) == (None, 0)
+    assert within_2sigma(est, np.full(5, np.nan), true) == (None, 0)  # states none
+    s = score_series(est, true, np.arange(5) * 0.1, std=std, latency=np.array([0.1, 0.2, 0.3, 0.4, np.nan]))
+    assert s["within_2sigma"] == pytest.approx(2 / 3) and s["sigma_frames"] == 3
+    assert s["median_latency_s"] == pytest.approx(0.2)  # of the valid frames stating one: 0.1, 0.2, 0.3
+    s = score_series(est, true, np.arange(5) * 0.1)
+    assert s["within_2sigma"] is None and s["sigma_frames"] == 0 and s["median_latency_s"] is None
+
+
+def _write_sequence(root: Path, n: int = 6, window_px: int | None = 64, gyro: bool = False) -> Path:
+    """A labelled folder: a texture photo approached at constant speed (2 m -> 1.75 m at 0.5 m/s, 10 Hz),
+    seen as a zoom about the principal point of a 160 x 120 camera, f = 200 px; two points, their truth exact."""
+    import cv2
+
+    from looming.synthetic.textures import load_texture
+
+    tex = (255 * load_texture("gravel").image[:240, :320]).astype(np.float32)
+    root.mkdir(parents=True, exist_ok=True)
+    (root / "frames").mkdir()
+    c = np.array([80.0, 60.0])
+    t = np.arange(n) * 0.1
+    R = 2.0 - 0.5 * t
+    uv0 = [c, c + np.array([-18.0, -10.0])]
+    for k in range(n):
+        m = R[0] / R[k]  # the magnification of the plane about the principal point
+        A = np.float32([[m, 0, c[0] - m * 160.0], [0, m, c[1] - m * 120.0]])  # texture centre (160, 120) onto c
+        cv2.imwrite(str(root / "frames" / f"{k:06d}.png"), np.clip(cv2.warpAffine(tex, A, (160, 120), flags=cv2.INTER_LINEAR), 0, 255).astype(np.uint8))
+    points = []
+    for i, u0 in enumerate(uv0):
+        d = float(np.hypot(*((u0 - c) / 200.0)))
+        uv = [list(c + (R[0] / R[k]) * (u0 - c)) for k in range(n)]
+        points.append({"id": i, "uv_frame0": list(u0), "uv": uv, "range_m": list(R * math.sqrt(1 + d * d)),
+                       "looming_per_s": list(0.5 / R), "looming_raw_per_s": list(0.5 / R)})
+    doc = {"fps": 10.0, "timestamps_s": list(t), "width": 160, "height": 120, "focal_px": [200.0, 200.0], "principal_point_px": [80.0, 60.0],
+           "points": points}
+    if window_px is not None:
+        doc["window_px"] = window_px
+    if gyro:
+        doc["angular_velocity_rad_s"] = [[0.001 * k, -0.002 * k, 0.0005] for k in range(n - 1)] + [None]
+    (root / "truth.json").write_text(json.dumps(doc))
+    return root
+
+
+def test_each_sequence_takes_its_own_window(tmp_path):
+    a = load_sequence(_write_sequence(tmp_path / "a", window_px=80))
+    b = load_sequence(_write_sequence(tmp_path / "b", window_px=None))
+    assert (a.window_px, b.window_px) == (80, None)
+    assert sequence_window_px(a) == (80, "truth.json") and sequence_window_px(b) == (64, "default")
+    assert sequence_window_px(a, 32) == (32, "asked")
+    res = evaluate([a, b], ["flow_divergence"], None, ["given"])
+    assert [(q["sequence"], q["window_px"], q["window_source"]) for q in res["sequences"]] == [("a", 80, "truth.json"), ("b", 64, "default")]
+    assert {(r["sequence"], r["window_px"]) for r in res["rows"] if not r["reference"]} == {("a", 80), ("b", 64)}
+    res = evaluate([a, b], ["flow_divergence"], 32, ["given"])
+    assert {r["window_px"] for r in res["rows"] if not r["reference"]} == {32}
+    assert res["settings"]["window_px"] == 32
+    json.dumps(res, allow_nan=False)
+
+
+def test_the_truth_causal_reference_is_the_causal_fit_of_the_true_ranges(tmp_path):
+    """At constant closing speed the causal fit of the true ranges is exact: the reference reads the
+    truth; it is scored like a method, once per sequence whatever the modes, and is never the best."""
+    seq = load_sequence(_write_sequence(tmp_path / "s"))
+    for pt in seq.points:
+        r = run_reference(seq, pt)
+        L, _, _ = causal_looming_track(seq.t_s, -np.log(pt.range_m))
+        assert np.array_equal(r["looming_per_s"], L, equal_nan=True)
+        assert np.isnan(r["looming_per_s"][0]) and np.all(np.isfinite(r["looming_per_s"][1:]))
+    res = evaluate([seq], ["robust", "flow_divergence"], None, ["given", "tracked"])
+    ref = [r for r in res["rows"] if r["method"] == REFERENCE]
+    assert [(r["point"], r["mode"], r["reference"], r["window_px"]) for r in ref] == [(0, "reference", True, None), (1, "reference", True, None)]
+    assert {r["window_px"] for r in res["rows"] if not r["reference"]} == {64}
+    s = res["summary"][REFERENCE]
+    assert s["reference"] and s["rows"] == 2 and s["valid_fraction"] == 1.0
+    assert s["median_rel_err"] < 1e-6 and s["tsttc_rte"] < 1e-6 and s["false_alarms"] == 0
+    assert s["median_latency_s"] is not None and s["median_latency_s"] >= 0.0
+    # the best: the methods' lowest pooled error, never the reference (which reads the truth here)
+    for best in (res["best"], res["sequences"][0]["best"]):
+        assert set(best) == {"given", "tracked"} and all(v is not None and not v.startswith(REFERENCE) for v in best.values())
+    assert best_methods({"truth-causal": {"method": "truth-causal", "mode": "reference", "reference": True, "median_rel_err": 0.0},
+                         "a": {"method": "a", "mode": "given", "median_rel_err": 0.2}, "b": {"method": "b", "mode": "given", "median_rel_err": 0.1},
+                         "c": {"method": "c", "mode": "given", "median_rel_err": None}}) == {"given": "b"}
+    json.dumps(res, allow_nan=False)
+    md = real_table_markdown(res, detail=False)
+    ref_lines = [ln for ln in md.splitlines() if ln.startswith("| reference | truth-causal")]
+    assert len(ref_lines) == 2 and all("**" not in ln for ln in ref_lines)  # once per sequence, once pooled; never bold
+    assert md.count("| given | **") == 2 and md.count("| tracked | **") == 2  # a best per mode: the sequence's and the pooled
+
+
+def test_use_gyro_feeds_each_frames_reading_in_given_mode(tmp_path, monkeypatch):
+    seq = load_sequence(_write_sequence(tmp_path / "g", gyro=True))
+    seen = []
+    orig = LoomingEstimator.update
+
+    def spy(self, frame, t_s, fixation_xy=None, slant_rate_rad_s=None, angular_velocity_rad_s=None):
+        seen.append(angular_velocity_rad_s)
+        return orig(self, frame, t_s, fixation_xy, slant_rate_rad_s, angular_velocity_rad_s)
+
+    monkeypatch.setattr(LoomingEstimator, "update", spy)
+    res = evaluate([seq], ["robust"], None, ["given"], use_gyro=True, reference=False)
+    assert len(seen) == 2 * seq.n_frames
+    assert seen[: seq.n_frames] == [(0.001 * k, -0.002 * k, 0.0005) for k in range(seq.n_frames - 1)] + [None]  # null: no reading
+    assert all(r["gyro"] is True for r in res["rows"]) and res["settings"]["use_gyro"] is True and res["sequences"][0]["gyro"] is True
+    seen.clear()
+    res = evaluate([seq], ["robust"], None, ["given"], reference=False)
+    assert seen == [None] * (2 * seq.n_frames) and all(r["gyro"] is False for r in res["rows"])
+
+
+def test_use_gyro_feeds_each_frames_reading_in_tracked_mode(tmp_path, monkeypatch):
+    if not tracked_mode_takes_gyro():
+        pytest.skip("VideoLoomingEstimator.update takes no angular_velocity_rad_s yet")
+    seq = load_sequence(_write_sequence(tmp_path / "g", gyro=True), point_ids=[0])
+    seen = []
+    orig = VideoLoomingEstimator.update
+
+    def spy(self, frame, t_s, slant_rate_rad_s=None, angular_velocity_rad_s=None):
+        seen.append(angular_velocity_rad_s)
+        return orig(self, frame, t_s, slant_rate_rad_s, angular_velocity_rad_s=angular_velocity_rad_s)
+
+    monkeypatch.setattr(VideoLoomingEstimator, "update", spy)
+    res = evaluate([seq], ["flow_divergence"], None, ["tracked"], use_gyro=True, reference=False)
+    assert seen == [(0.001 * k, -0.002 * k, 0.0005) for k in range(seq.n_frames - 1)] + [None]
+    assert [r["gyro"] for r in res["rows"]] == [True]
+
+
+def test_use_gyro_without_a_gyro_is_a_one_line_error_naming_the_sequence(tmp_path, capsys):
+    with_gyro = _write_sequence(tmp_path / "with_gyro", gyro=True)
+    without = _write_sequence(tmp_path / "no_gyro_here", gyro=False)
+    assert main(["evaluate", str(with_gyro), str(without), "--use-gyro", "--methods", "flow_divergence", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: ") and "sequence no_gyro_here has no angular_velocity_rad_s" in err[0], err
+    assert not (tmp_path / "o" / "evaluate.json").exists()  # nothing written
+    if not tracked_mode_takes_gyro():  # until VideoLoomingEstimator.update takes angular_velocity_rad_s
+        assert main(["evaluate", str(with_gyro), "--use-gyro", "--mode", "tracked", "--methods", "flow_divergence"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "needs VideoLoomingEstimator.update(..., angular_velocity_rad_s=)" in err[0], err
+
+
+def test_a_window_that_does_not_fit_is_a_one_line_error_before_any_work(tmp_path, capsys):
+    src = _write_sequence(tmp_path / "small")
+    assert main(["evaluate", str(src), "--window-px", "200", "--methods", "flow_divergence", "--out", str(tmp_path / "o")]) == 2
+    assert main(["evaluate", str(src), "--window-px", "8"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and "sequence small (window 200 px)" in err[0] and "does not fit" in err[0] and ">= 16" in err[1], err
+    assert not (tmp_path / "o" / "evaluate.json").exists()
+
+
+def test_evaluate_command_on_a_synthetic_folder_writes_every_output(tmp_path, capsys):
+    src = _write_sequence(tmp_path / "synthetic", gyro=True)
+    (tmp_path / "README.md").write_text("not a sequence")  # what a shell glob over the folders also passes
+    out = tmp_path / "ev"
+    assert main(["evaluate", str(src), str(tmp_path / "README.md"), "--methods", "robust,flow_divergence", "--use-gyro", "--out", str(out),
+                 "--no-progress"]) == 0
+    cap = capsys.readouterr()
+    assert cap.err.strip() == f"note: {tmp_path / 'README.md'} is a file, not a sequence folder: passed over"
+    assert main(["evaluate", str(tmp_path / "README.md")]) == 2  # and alone, an error
+    assert "is a file, not a sequence folder" in capsys.readouterr().err
+    text = cap.out
+    assert "### synthetic" in text and "window 64 px (truth.json); the gyro fed" in text and "| reference | truth-causal" in text
+    d = json.loads((out / "evaluate.json").read_text())
+    assert all(r["gyro"] for r in d["rows"] if not r["reference"])
+    assert sorted(p.name for p in out.iterdir() if p.suffix == ".png") == [
+        "summary.png", "synthetic_all_points.png", "synthetic_point0_given.png", "synthetic_point1_given.png"]
+
+
+def test_the_sequence_figure_draws_the_band_and_the_reference(tmp_path):
+    from looming.evaluation.figures import plot_real_sequences
+
+    t = np.arange(20) * 0.1
+    truth = 0.1 + 0.02 * np.sin(t)
+    est = truth + 0.005 * np.cos(7 * t)
+    est[0] = np.nan
+    series = {
+        ("s", "robust", 0, "given"): {"t_s": t, "truth": truth, "estimate": est, "std": np.full(20, 0.004)},
+        ("s", "ecc_affine", 0, "given"): {"t_s": t, "truth": truth, "estimate": est * 1.1, "std": np.full(20, np.nan)},
+        ("s", "robust", 0, "tracked"): {"t_s": t, "truth": truth, "estimate": est * 0.95, "std": None},
+        ("s", "truth-causal", 0, "reference"): {"t_s": t, "truth": truth, "estimate": np.roll(truth, 1), "std": np.full(20, np.nan)},
+    }
+    paths = plot_real_sequences(series, tmp_path, {"sequences": [{"sequence": "s", "window_px": 96}]})
+    assert [p.name for p in paths] == ["s_all_points.png"] and paths[0].stat().st_size > 10_000
+
+
+def test_evaluate_command_on_a_7scenes_clip_with_its_gyro_and_window(capsys):
+    src = REAL / "7scenes_redkitchen_a"
+    if not (src / "truth.json").is_file():
+        pytest.skip(f"real footage not found: {src} is absent (../shared/data/real/7scenes_redkitchen_a)")
+    assert main(["evaluate", str(src), "--methods", "flow_divergence", "--max-frames", "5", "--points", "1", "--use-gyro", "--json", "--no-progress"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["sequences"][0]["window_px"] == 96 and d["sequences"][0]["window_source"] == "truth.json"
+    assert [(r["method"], r["window_px"], r["gyro"]) for r in d["rows"]] == [("flow_divergence", 96, True), ("truth-causal", None, False)]

@@ -25,6 +25,7 @@ __all__ = [
     "plot_robust_vs_paper",
     "plot_free_camera_series",
     "plot_real_points",
+    "plot_real_sequences",
     "plot_real_summary",
 ]
 
@@ -244,57 +245,198 @@ def plot_free_camera_series(path: str | Path, series: dict, title: str) -> Path:
     return _save(fig, path)
 
 
-def plot_real_points(series: dict, out: str | Path) -> list[Path]:
-    """One figure per (sequence, point, mode): every method's estimate and the truth against time.
+_REFERENCE_MODE = "reference"  # the mode of the truth-causal rows (looming.evaluation.real.REFERENCE_MODE)
 
-    ``series`` maps ``(sequence, method, point, mode)`` to ``{"t_s", "truth", "estimate"}``
-    (:func:`looming.evaluation.real.evaluate` with ``keep_series``).
+
+def _real_colours(plt, methods: Sequence[str]) -> dict[str, tuple]:
+    """One colour per method, the same in every panel (tab10 without its grey)."""
+    cmap = plt.get_cmap("tab10")
+    idx = [i for i in range(10) if i != 7]
+    return {m: cmap(idx[i % len(idx)]) for i, m in enumerate(methods)}
+
+
+def _is_default(method: str) -> bool:
+    from ..core.methods import DEFAULT_METHOD, parse_method_spec
+
+    try:
+        return parse_method_spec(method)[0] == DEFAULT_METHOD
+    except ValueError:
+        return False
+
+
+def _arr(v) -> np.ndarray:
+    return np.array([np.nan if x is None else x for x in v], dtype=float) if v is not None else np.zeros(0)
+
+
+def _draw_real_axis(ax, items: list[tuple[str, dict]], ref: dict | None, colours: dict) -> None:
+    """The truth, the truth-causal reference (dashed) and every method's estimate over time on one axis;
+    the default method with its +- 2 sigma band where it states a sigma."""
+    s0 = items[0][1] if items else ref
+    t = _arr(s0["t_s"])
+    truth = _arr(s0["truth"])
+    ax.plot(t, truth, "k-", lw=2.2, label="truth", zorder=5)
+    if ref is not None:
+        ax.plot(t, _arr(ref["estimate"]), ls="--", color="0.35", lw=1.4, label="truth-causal (reference)", zorder=6)
+    for method, s in items:
+        est = _arr(s["estimate"])
+        c = colours.get(method)
+        default = _is_default(method)
+        if default and s.get("std") is not None:
+            sd = _arr(s["std"])
+            ok = np.isfinite(est) & np.isfinite(sd)
+            if ok.any():
+                ax.fill_between(t, np.where(ok, est - 2 * sd, np.nan), np.where(ok, est + 2 * sd, np.nan), color=c, alpha=0.22, lw=0,
+                                label=f"{method} \u00b1 2\u03c3", zorder=2)
+        ax.plot(t, est, "-", color=c, lw=1.6 if default else 0.9, label=method, zorder=4 if default else 3)  # NaN gaps stay empty
+    ax.axhline(0.0, color="0.7", lw=0.8, zorder=1)
+    fin = truth[np.isfinite(truth)]
+    lo, hi = (float(fin.min()), float(fin.max())) if fin.size else (0.0, 0.1)
+    span = max(hi - lo, 0.05)
+    ax.set_ylim(min(lo, 0.0) - 0.5 * span, max(hi, 0.0) + 0.8 * span)  # estimates far off the truth leave the axis
+    ax.grid(alpha=0.3)
+
+
+def _split_series(series: dict) -> tuple[dict, dict, list[str]]:
+    """``(sequence, method, point, mode)`` -> series into the methods' groups ``(seq, point, mode) -> [(method, s)]``,
+    the references ``(seq, point) -> s`` and the methods in order."""
+    groups: dict[tuple, list] = {}
+    refs: dict[tuple, dict] = {}
+    methods: list[str] = []
+    for (seq, method, point, mode), s in series.items():
+        if mode == _REFERENCE_MODE:
+            refs[(seq, point)] = s
+            continue
+        groups.setdefault((seq, point, mode), []).append((method, s))
+        if method not in methods:
+            methods.append(method)
+    return groups, refs, methods
+
+
+def plot_real_points(series: dict, out: str | Path) -> list[Path]:
+    """One figure per (sequence, point, mode): every method's estimate, the truth and the truth-causal
+    reference (dashed, when in ``series``) against time; the default method with its +- 2 sigma band
+    where it states a sigma.
+
+    ``series`` maps ``(sequence, method, point, mode)`` to ``{"t_s", "truth", "estimate"[, "std"]}``
+    (:func:`looming.evaluation.real.evaluate` with ``keep_series``; the reference's mode is ``reference``).
     """
     plt = _plt()
-    groups: dict[tuple, list] = {}
-    for (seq, method, point, mode), s in series.items():
-        groups.setdefault((seq, point, mode), []).append((method, s))
+    groups, refs, methods = _split_series(series)
+    colours = _real_colours(plt, methods)
     paths = []
     for (seq, point, mode), items in groups.items():
         fig, ax = plt.subplots(figsize=(7.5, 4.0))
-        t = np.asarray(items[0][1]["t_s"], dtype=float)
-        ax.plot(t, np.asarray(items[0][1]["truth"], dtype=float), "k-", lw=2.2, label="truth (lidar)")
-        for i, (method, s) in enumerate(items):
-            est = np.array([np.nan if v is None else v for v in s["estimate"]], dtype=float)
-            ax.plot(t, est, "-" if i == 0 else "--", lw=1.3 if i == 0 else 0.9, label=method)  # NaN gaps stay empty
-        ax.axhline(0.0, color="0.7", lw=0.8)
-        truth = np.asarray(items[0][1]["truth"], dtype=float)
-        lo, hi = float(np.nanmin(truth)), float(np.nanmax(truth))
-        span = max(hi - lo, 0.05)
-        ax.set_ylim(min(lo, 0.0) - 0.5 * span, hi + 0.8 * span)  # estimates far off the truth leave the axis
+        _draw_real_axis(ax, items, refs.get((seq, point)), colours)
         ax.set_xlabel("time (s)")
         ax.set_ylabel("looming L (1/s)")
         ax.set_title(f"{seq}, point {point} ({mode} track; estimates beyond the axis clipped)", fontsize=10)
-        ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=2)
         paths.append(_save(fig, Path(out) / f"{seq}_point{point}_{mode}.png"))
     return paths
 
 
+def plot_real_sequences(series: dict, out: str | Path, result: dict | None = None) -> list[Path]:
+    """One figure per sequence, ``out/<sequence>_all_points.png``: a panel per point (rows) and mode
+    (columns), each with every method's estimate, the truth and the truth-causal reference (dashed)
+    against time; the default method with its +- 2 sigma band where it states a sigma.
+
+    ``series`` as for :func:`plot_real_points`; ``result`` (:func:`looming.evaluation.real.evaluate`'s)
+    adds each sequence's window to its title.
+    """
+    plt = _plt()
+    groups, refs, methods = _split_series(series)
+    colours = _real_colours(plt, methods)
+    windows = {q["sequence"]: q.get("window_px") for q in (result or {}).get("sequences", [])}
+    paths = []
+    for seq in dict.fromkeys(k[0] for k in groups):
+        points = list(dict.fromkeys(k[1] for k in groups if k[0] == seq))
+        modes = list(dict.fromkeys(k[2] for k in groups if k[0] == seq))
+        nr, nc = len(points), len(modes)
+        fig, axes = plt.subplots(nr, nc, figsize=(5.6 * nc + 0.6, 2.3 * nr + 1.3), squeeze=False, sharex=True)
+        for i, pt in enumerate(points):
+            for j, mode in enumerate(modes):
+                ax = axes[i, j]
+                items = groups.get((seq, pt, mode))
+                if not items:
+                    ax.axis("off")
+                    continue
+                _draw_real_axis(ax, items, refs.get((seq, pt)), colours)
+                ax.set_title(f"point {pt}, {mode} track", fontsize=9)
+                ax.tick_params(labelsize=8)
+                if j == 0:
+                    ax.set_ylabel("looming L (1/s)", fontsize=8)
+                if i == nr - 1 or not any(groups.get((seq, q, mode)) for q in points[i + 1:]):  # the lowest panel of its column
+                    ax.tick_params(labelbottom=True)
+                    ax.set_xlabel("time (s)", fontsize=8)
+        handles, labels = {}, []
+        for ax in axes.flat:
+            for h, lab in zip(*ax.get_legend_handles_labels()):
+                if lab not in handles:
+                    handles[lab] = h
+                    labels.append(lab)
+        w = windows.get(seq)
+        title = f"{seq}: looming against the truth" + (f" (window {w} px)" if w else "") + "; estimates beyond the axes clipped"
+        ncol = len(labels) if len(labels) <= 7 else 5
+        top = 1.0 - (0.55 + 0.28 * math.ceil(len(labels) / ncol)) / fig.get_figheight()
+        fig.suptitle(title, fontsize=10, y=0.995)
+        fig.legend([handles[lab] for lab in labels], labels, loc="upper center", ncol=ncol, fontsize=8, frameon=False,
+                   bbox_to_anchor=(0.5, 1.0 - 0.3 / fig.get_figheight()))
+        fig.subplots_adjust(left=0.07, right=0.99, bottom=0.6 / fig.get_figheight(), top=top, hspace=0.45, wspace=0.15)
+        paths.append(_save(fig, Path(out) / f"{seq}_all_points.png", tight=False))
+    return paths
+
+
 def plot_real_summary(result: dict, path: str | Path) -> Path:
-    """Median relative error per method and point (bars), the target line at 6 %."""
+    """Median relative error per method (bars; the truth-causal reference hatched grey), a panel per mode:
+    grouped by sequence (each pooled) and all sequences pooled when there are several, by point and the
+    sequence pooled when there is one; the 6 % line dotted."""
     plt = _plt()
     rows = result["rows"]
-    keys = list(dict.fromkeys((r["sequence"], r["point"], r["mode"]) for r in rows))
-    methods = list(dict.fromkeys(r["method"] for r in rows))
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(keys) + 2), 4.0))
-    width = 0.8 / max(1, len(methods))
-    for i, m in enumerate(methods):
-        vals = []
-        for k in keys:
-            r = next((r for r in rows if (r["sequence"], r["point"], r["mode"]) == k and r["method"] == m), None)
-            v = None if r is None else r["median_rel_err"]
-            vals.append(np.nan if v is None else 100 * min(v, 1.0))
-        ax.bar(np.arange(len(keys)) + (i - (len(methods) - 1) / 2) * width, vals, width, label=m)
-    ax.axhline(6.0, color="k", lw=0.8, ls=":")
-    ax.set_xticks(np.arange(len(keys)))
-    ax.set_xticklabels([f"{s}\npoint {p} ({md})" for s, p, md in keys], fontsize=7)
-    ax.set_ylabel("median relative error (%), clipped at 100")
-    ax.legend(fontsize=7, ncol=3)
-    ax.grid(alpha=0.3, axis="y")
+    seqs = result.get("sequences") or []
+    modes = list(dict.fromkeys(r["mode"] for r in rows if r["mode"] != _REFERENCE_MODE))
+    methods = list(dict.fromkeys(r["method"] for r in rows if r["mode"] != _REFERENCE_MODE))
+    has_ref = any(r["mode"] == _REFERENCE_MODE for r in rows)
+    colours = _real_colours(plt, methods)
+    several = len(seqs) > 1
+
+    def entry(summary: dict, method: str, mode: str) -> dict:
+        return next((s for s in summary.values() if s.get("method") == method and s.get("mode") == mode), {})
+
+    if several:
+        labels = [q["sequence"] for q in seqs] + ["all sequences"]
+        summaries = [q["summary"] for q in seqs] + [result["summary"]]
+
+        def value(method: str, mode: str, i: int):
+            return entry(summaries[i], method, mode).get("median_rel_err")
+    else:
+        keys = list(dict.fromkeys((r["sequence"], r["point"]) for r in rows))
+        labels = [f"{s}\npoint {p}" for s, p in keys] + ["pooled"]
+
+        def value(method: str, mode: str, i: int):
+            if i == len(keys):
+                return entry(result["summary"], method, mode).get("median_rel_err")
+            r = next((r for r in rows if (r["sequence"], r["point"]) == keys[i] and r["method"] == method and r["mode"] == mode), None)
+            return None if r is None else r["median_rel_err"]
+
+    bars = [(m, None) for m in methods] + ([("truth-causal", _REFERENCE_MODE)] if has_ref else [])
+    nm = max(1, len(modes))
+    fig, axes = plt.subplots(nm, 1, figsize=(max(6.0, 0.9 * len(labels) * (len(bars) / 3 + 0.6) + 2), 3.2 * nm + 0.6), squeeze=False)
+    width = 0.8 / max(1, len(bars))
+    for ax, mode in zip(axes[:, 0], modes or [""]):
+        for i, (m, md) in enumerate(bars):
+            ref = md == _REFERENCE_MODE
+            vals = [value(m, _REFERENCE_MODE if ref else mode, g) for g in range(len(labels))]
+            y = [np.nan if v is None else 100 * min(v, 1.0) for v in vals]
+            x = np.arange(len(labels)) + (i - (len(bars) - 1) / 2) * width
+            ax.bar(x, y, width, label="truth-causal (reference)" if ref else m, color="0.8" if ref else colours[m],
+                   hatch="//" if ref else None, edgecolor="0.4" if ref else "none", lw=0.5)
+        ax.axhline(6.0, color="k", lw=0.8, ls=":")
+        ax.set_xticks(np.arange(len(labels)))
+        ax.set_xticklabels(labels, fontsize=7)
+        ax.set_ylabel("median rel. error (%)\nclipped at 100", fontsize=8)
+        ax.set_title({"given": "given: the true track", "tracked": "tracked: the full video path"}.get(mode, mode), fontsize=9)
+        ax.grid(alpha=0.3, axis="y")
+    handles, labs = axes[0, 0].get_legend_handles_labels()
+    fig.legend(handles, labs, loc="upper center", ncol=min(5, len(bars)), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.45 / fig.get_figheight()))
     return _save(fig, path)

@@ -120,23 +120,143 @@ def suite_summary_row(rows: Sequence["SuiteRow"], method: str) -> dict:
     }
 
 
-def real_table_markdown(result: dict) -> str:
-    """``looming evaluate``'s result as markdown: one row per sequence, method, point and mode, then the
-    summary per method (every frame of its rows pooled)."""
-    lines = [
-        "| sequence | mode | method | point | median rel. err | MiD x 1e4 | valid | false alarms |",
-        "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |",
+def _pct(v: float | None, missing: str = "none") -> str:
+    """A fraction as a bare percentage: one decimal below 100 %, none above."""
+    if v is None or not math.isfinite(v):
+        return missing
+    return f"{100 * v:.1f}" if 100 * abs(v) < 100 else f"{100 * v:.0f}"
+
+
+def _pct_cell(v: float | None) -> str:
+    """:func:`_pct` with its unit; "none" when there is no value."""
+    return "none" if v is None or not math.isfinite(v) else f"{_pct(v)} %"
+
+
+def _bold(text: str, on: bool) -> str:
+    return f"**{text}**" if on else text
+
+
+def _fa(s: dict) -> str:
+    return "-" if not s.get("still_frames") else f"{s['false_alarms']}/{s['still_frames']}"
+
+
+def _latency(s: dict) -> str:
+    return format_value(s.get("median_latency_s"), digits=2, missing="n/a", unit=" s")
+
+
+def _sigma(s: dict) -> str:
+    v = s.get("within_2sigma")
+    return "n/a" if v is None else f"{format_percent(v, 0, unit=' %')} of {s.get('sigma_frames', 0)}"
+
+
+def _common_cells(s: dict) -> list[str]:
+    """frame MiD, TSTTC MiD, TSTTC RTE, valid, false alarms, latency, within 2 sigma."""
+    return [
+        format_value(s.get("mid_1e4"), digits=1, missing="n/a"),
+        format_value(s.get("tsttc_mid_1e4"), digits=1, missing="n/a"),
+        format_percent(s.get("tsttc_rte"), 1, "n/a", " %"),
+        format_percent(s.get("valid_fraction"), 0, unit=" %"),
+        _fa(s),
+        _latency(s),
+        _sigma(s),
     ]
-    for r in result["rows"]:
-        fa = "-" if r["false_alarm_rate"] is None else f"{r['false_alarms']}/{r['still_frames']}"
-        lines.append(
-            f"| {r['sequence']} | {r['mode']} | {r['method']} | {r['point']} | {format_percent(r['median_rel_err'], 1, 'n/a', '%')} | "
-            f"{format_value(r['mid_1e4'], digits=1, missing='n/a')} | {format_percent(r['valid_fraction'], 0, unit='%')} | {fa} |"
-        )
-    lines += ["", "| method | median rel. err | MiD x 1e4 | valid | false alarm rate |", "| --- | ---: | ---: | ---: | ---: |"]
-    for m, s in result["summary"].items():
-        lines.append(
-            f"| {m} | {format_percent(s['median_rel_err'], 1, 'n/a', '%')} | {format_value(s['mid_1e4'], digits=1, missing='n/a')} | "
-            f"{format_percent(s['valid_fraction'], 0, unit='%')} | {format_percent(s['false_alarm_rate'], 1, '-', '%')} |"
-        )
+
+
+_COMMON_HEAD = "frame MiD x1e4 | TSTTC MiD x1e4 | TSTTC RTE | valid | false alarms | latency | within 2 sigma"
+_COMMON_ALIGN = " ---: | ---: | ---: | ---: | ---: | ---: | ---: |"
+
+
+def _label(s: dict) -> str:
+    return f"{s['method']} (reference: the true ranges through the causal fit)" if s.get("reference") else str(s["method"])
+
+
+def _mode_cell(s: dict) -> str:
+    return "reference" if s.get("reference") else str(s.get("mode", ""))
+
+
+def _bucket_cell(b: dict | None) -> str:
+    if not b or not b.get("frames"):
+        return "- (0)"
+    return f"{format_value(b.get('mid_1e4'), digits=1, missing='n/a')} / {format_percent(b.get('rte'), 1, 'n/a', ' %')} ({b['frames']})"
+
+
+def real_table_markdown(result: dict, detail: bool = True) -> str:
+    """``looming evaluate``'s result (:func:`looming.evaluation.real.evaluate`) as markdown.
+
+    One table per sequence (a row per method and mode: the median relative error of each point,
+    then the sequence's pooled scores; the reference row last), the best method of each mode in
+    bold (the lowest pooled median relative error; the reference never counts); then the summary
+    pooled over every sequence, with each sequence's pooled median relative error.  With ``detail``
+    also every row (sequence, method, point, mode) with TSTTC's buckets, and the buckets pooled.
+    """
+    seqs = result.get("sequences", [])
+    rows = result["rows"]
+    bucket_labels = None
+    for s in result["summary"].values():
+        bucket_labels = list(s.get("tsttc_buckets", {}) or [])
+        break
+    lines = [
+        "Median relative error over the valid frames with |true looming| >= 0.02/s; frame MiD: the median of "
+        "|ln(1 + L_est dt) - ln(1 + L_true dt)| x 1e4 per frame; TSTTC MiD and RTE: the means of 1e4 |ln s_est - ln s_true| "
+        "(s = T / (T + 0.1 s)) and |T_est - T_true| / |T_true|, T = 1/L clipped to +-20 s; false alarms: still frames "
+        "(|true| < 0.01/s) read above 0.05/s; latency: the median stated latency; within 2 sigma: the share of the frames "
+        "stating a sigma whose truth lies within the estimate +- 2 sigma.  **Bold**: the best method of the mode "
+        "(lowest pooled median relative error); the truth-causal reference is the floor and never counts.",
+        "",
+    ]
+    for q in seqs:
+        name = q["sequence"]
+        gyro = "the gyro fed" if q.get("gyro") else "no gyro"
+        lines += [f"### {name}", "", f"{q['n_frames']} frames, points {', '.join(map(str, q['points']))}; "
+                  f"window {q['window_px']} px ({q.get('window_source', '')}); {gyro}.", ""]
+        pts = q["points"]
+        lines += [
+            f"| mode | method | median rel. err, point {' / '.join(map(str, pts))} | pooled | {_COMMON_HEAD} |",
+            "| --- | --- | --- | ---: |" + _COMMON_ALIGN,
+        ]
+        best = set(v for v in q.get("best", {}).values() if v is not None)
+        for key, s in q["summary"].items():
+            per = {r["point"]: r["median_rel_err"] for r in rows
+                   if r["sequence"] == name and r["method"] == s["method"] and r["mode"] == s["mode"]}
+            cells = " / ".join(_pct(per.get(p)) for p in pts) + " %"
+            b = key in best
+            lines.append(f"| {_mode_cell(s)} | {_bold(_label(s), b)} | {cells} | {_bold(_pct_cell(s['median_rel_err']), b)} | "
+                         + " | ".join(_common_cells(s)) + " |")
+        lines.append("")
+    names = [q["sequence"] for q in seqs]
+    lines += [f"### Pooled over {len(seqs)} sequence{'s' if len(seqs) != 1 else ''}", ""]
+    lines += [
+        "| mode | method | " + " | ".join(names) + f" | pooled | {_COMMON_HEAD} |",
+        "| --- | --- |" + " ---: |" * (len(names) + 1) + _COMMON_ALIGN,
+    ]
+    best = set(v for v in result.get("best", {}).values() if v is not None)
+    for key, s in result["summary"].items():
+        per = [_pct_cell(q["summary"][key]["median_rel_err"]) if key in q["summary"] else "-" for q in seqs]
+        b = key in best
+        lines.append(f"| {_mode_cell(s)} | {_bold(_label(s), b)} | " + " | ".join(per) + f" | {_bold(_pct_cell(s['median_rel_err']), b)} | "
+                     + " | ".join(_common_cells(s)) + " |")
+    if detail:
+        bl = bucket_labels or ["-20..0", "0..3", "3..6", "6..20"]
+        bucket_head = " | ".join(f"T {lab} s" for lab in bl)
+        lines += [
+            "", "### TSTTC by true time to contact, pooled", "",
+            "Each cell: MiD x1e4 / RTE (frames) over the scored frames whose clipped true T lies in the bucket.", "",
+            f"| mode | method | {bucket_head} |", "| --- | --- |" + " ---: |" * len(bl),
+        ]
+        for s in result["summary"].values():
+            bk = s.get("tsttc_buckets") or {}
+            lines.append(f"| {_mode_cell(s)} | {_label(s)} | " + " | ".join(_bucket_cell(bk.get(lab)) for lab in bl) + " |")
+        lines += [
+            "", "### Every row", "",
+            f"| sequence | mode | method | point | window | gyro | median rel. err | {_COMMON_HEAD} | {bucket_head} |",
+            "| --- | --- | --- | ---: | ---: | --- | ---: |" + _COMMON_ALIGN + " ---: |" * len(bl),
+        ]
+        for r in rows:
+            bk = r.get("tsttc_buckets") or {}
+            win = "-" if r.get("window_px") is None else f"{r['window_px']} px"
+            lines.append(
+                f"| {r['sequence']} | {_mode_cell(r)} | {r['method']} | {r['point']} | {win} | {'yes' if r.get('gyro') else 'no'} | "
+                f"{format_percent(r['median_rel_err'], 1, 'n/a', ' %')} | " + " | ".join(_common_cells(r)) + " | "
+                + " | ".join(_bucket_cell(bk.get(lab)) for lab in bl) + " |"
+            )
     return "\n".join(lines) + "\n"

@@ -4,7 +4,11 @@
 ``height``, ``focal_px`` (``[fx, fy]``), ``principal_point_px`` and
 ``points``: tracked surface points, each with ``id``, ``uv_frame0`` and per
 frame ``uv`` (pixels), ``range_m`` and ``looming_per_s`` (``-d ln R / dt``,
-smoothed; ``looming_raw_per_s`` the central difference).  A user's own
+smoothed; ``looming_raw_per_s`` the central difference).  Optional:
+``window_px``, the measuring window suited to the sequence (an integer >= 16
+that fits in the frame), and ``angular_velocity_rad_s``, per frame the
+camera's angular velocity ``[wx, wy, wz]`` in its own frame (what a gyro on
+the camera reads; ``null`` for a frame without one).  A user's own
 labelled sequence in this format works the same way: ``looming estimate
 --truth`` draws it in the plot.
 """
@@ -53,6 +57,11 @@ class TruthSequence:
     source: str = ""
     #: the frames' files relative to the sequence folder, when the file lists them
     frame_files: tuple[str, ...] = ()
+    #: the measuring window suited to the sequence (pixels), when the file gives one (else None)
+    window_px: int | None = None
+    #: (N, 3) the camera's angular velocity per frame (rad/s, camera frame), NaN rows where unknown;
+    #: None when the file gives none
+    angular_velocity_rad_s: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def n_frames(self) -> int:
@@ -75,7 +84,7 @@ class TruthSequence:
 def _array(v: object, what: str, n: int, width: int = 0) -> np.ndarray:
     try:
         a = np.array([np.nan if x is None else x for x in v] if width == 0 else
-                     [[np.nan, np.nan] if x is None else x for x in v], dtype=np.float64)  # type: ignore[union-attr]
+                     [[np.nan] * width if x is None else x for x in v], dtype=np.float64)  # type: ignore[union-attr]
     except (TypeError, ValueError):
         raise LoomingError(f"{what} must be a list of numbers") from None
     if a.shape[0] != n or (width and a.shape != (n, width)):
@@ -125,7 +134,50 @@ def load_truth(path: str | os.PathLike) -> TruthSequence:
         check_xy(f"truth {p.name}: principal_point_px", pp) if pp is not None else None,
         p.name,
         tuple(str(x) for x in files) if isinstance(files, list) else (),
+        _window_px(doc, p.name),
+        _angular_velocity(doc.get("angular_velocity_rad_s"), p.name, n),
     )
+
+
+def _window_px(doc: dict, name: str) -> int | None:
+    """``window_px`` of a truth file: None when absent, else an integer >= 16 that fits in ``width x height``."""
+    w = doc.get("window_px")
+    if w is None:
+        return None
+    if isinstance(w, bool) or not isinstance(w, int):
+        raise LoomingError(f"truth {name}: window_px must be an integer number of pixels (>= 16), got {w!r}")
+    if w < 16:
+        raise LoomingError(f"truth {name}: window_px must be >= 16 pixels, got {w}")
+    size = [v for v in (doc.get("width"), doc.get("height")) if isinstance(v, int) and not isinstance(v, bool)]
+    if size and w > min(size):
+        raise LoomingError(f"truth {name}: window_px={w} does not fit in the {doc.get('width')} x {doc.get('height')} frames")
+    return w
+
+
+def _angular_velocity(v: object, name: str, n: int) -> np.ndarray | None:
+    """``angular_velocity_rad_s`` of a truth file: None when absent, else (n, 3) rad/s with NaN rows
+    for the frames given as null; every given reading three finite numbers of at most 100 rad/s."""
+    if v is None:
+        return None
+    what = f"truth {name}: angular_velocity_rad_s"
+    if not isinstance(v, list):
+        raise LoomingError(f"{what} must be a list with one [wx, wy, wz] per frame, got {type(v).__name__}")
+    if len(v) != n:
+        raise LoomingError(f"{what} must have one entry per frame ({n}), got {len(v)}")
+    for k, x in enumerate(v):
+        if x is not None and (not isinstance(x, list) or len(x) != 3):
+            raise LoomingError(f"{what}[{k}] must be three numbers [wx, wy, wz] (or null), got {x!r}")
+    a = _array(v, what, n, 3)
+    known = np.array([x is not None for x in v], dtype=bool)
+    bad = known & ~np.isfinite(a).all(axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise LoomingError(f"{what}[{k}] must be three finite numbers (rad/s), got {v[k]!r}")
+    big = known & (np.abs(np.where(np.isfinite(a), a, 0.0)) > 100.0).any(axis=1)
+    if big.any():
+        k = int(np.argmax(big))
+        raise LoomingError(f"{what}[{k}] must be a physical rate (each |w| <= 100 rad/s), got {v[k]!r}")
+    return a
 
 
 def truth_looming(truth: TruthSequence, index: int, xy: tuple[float, float] | None, max_dist_px: float) -> tuple[float, str | None]:
