@@ -66,7 +66,9 @@ def test_video_all_outputs(video, tmp_path, capsys):
     assert code == 0, err
     assert err == ""  # focal length given: no warning, no progress bar off a terminal
     doc = json.loads((out / "f.json").read_text())
-    assert set(doc["frames"][0]) == {"index", "t_s", "looming_per_s", "ttc_s", "slant_deg", "fixation_xy", "valid", "reason", "segment", "warning"}
+    assert set(doc["frames"][0]) == {"index", "t_s", "looming_per_s", "ttc_s", "slant_deg", "fixation_xy", "valid", "reason", "segment", "warning",
+                                     "looming_std_per_s", "gyro", "gyro_rad_s"}
+    assert doc["frames"][0]["gyro"] is False and doc["summary"]["gyro"] is None  # no --gyro
     assert {"frames", "valid_fraction", "median_looming_per_s"} <= set(doc["summary"])
     assert doc["summary"]["frames"] == 10 and doc["summary"]["complete"] is True
     assert doc["frames"][1]["t_s"] == pytest.approx(0.2)  # 5 frames per second from the container

@@ -61,14 +61,49 @@ def test_the_map_ranks_the_two_planes(grid_run, planes):
     assert np.median(near) < 0.05 and np.median(far) < 0.2
 
 
+def _confident_below(L, sigma, threshold_s: float) -> bool:
+    """The documented rule, written out again: L - 2 sigma > 1/T where a sigma is stated, else 0 < 1/L < T."""
+    if sigma is not None and math.isfinite(sigma):
+        return L - 2.0 * sigma > 1.0 / threshold_s
+    return L > 1.0 / threshold_s
+
+
+def _expected_warnings(streams, threshold_s: float, frames: int = 3) -> list[tuple[int, float]]:
+    """(point, t_s) where a warning should begin: ``streams`` maps a point id to its (t_s, valid, L, sigma, segment) per
+    frame; valid frames confidently under the threshold count, other valid frames and a new segment end the run."""
+    out = []
+    for pid, stream in streams.items():
+        run, active, seg = 0, False, None
+        for t, valid, L, sigma, segment in stream:
+            if segment != seg:
+                run, active, seg = 0, False, segment
+            if not valid:
+                continue
+            if _confident_below(L, sigma, threshold_s):
+                run += 1
+                if run >= frames and not active:
+                    active = True
+                    out.append((pid, t))
+            else:
+                run, active = 0, False
+    return sorted(out, key=lambda w: (w[1], w[0]))
+
+
 def test_ttc_warning_fires_for_the_nearer_plane_only(grid_run):
+    """Warnings begin exactly where the rule says (the time to contact under 8 s, with confidence where the method
+    states a sigma), on the near plane only; without a sigma, from frame 3 (valid from frame 1, 3 frames under 8 s)."""
     _, results = grid_run
+    streams = {pid: [(p.t_s, p.valid, p.looming_per_s, p.looming_std_per_s, p.extras["segment"])
+                     for p in ((r.primary, *r.points)[pid] for r in results)] for pid in (0, 1, 2)}
     fired = [w for r in results for w in r.warnings]
-    assert fired and all(w.fixation_xy[0] < CAM.cx and w.ttc_s < WARN_S for w in fired)
-    assert {w.point_id for w in fired} >= {1}  # the map's near point (the primary, on the near plane too, may warn)
+    assert sorted(((w.point_id, w.t_s) for w in fired), key=lambda w: (w[1], w[0])) == _expected_warnings(streams, WARN_S)
+    assert all(w.fixation_xy[0] < CAM.cx and w.ttc_s < WARN_S for w in fired)
     assert not any(r.points[1].extras["warning"] for r in results)  # the far plane: 10 to 12 s, never under 8
-    first = min(w.t_s for w in fired if w.point_id == 1)
-    assert first == pytest.approx(0.3)  # valid from frame 1, under 8 s for 3 frames: frame 3
+    stated = any(p.valid and math.isfinite(p.looming_std_per_s) for r in results for p in (r.primary, *r.points))
+    if not stated:  # the method states no sigma: as before the confidence rule
+        assert {w.point_id for w in fired} >= {1}  # the map's near point (the primary, on the near plane too, may warn)
+        first = min(w.t_s for w in fired if w.point_id == 1)
+        assert first == pytest.approx(0.3)  # valid from frame 1, under 8 s for 3 frames: frame 3
 
 
 def test_auto_fixation_prefers_the_point_coming_closest(planes):
@@ -133,11 +168,19 @@ def test_cli_map_csv_json_and_jsonl(planes, tmp_path, capsys):
     assert len(lines) == len(planes)  # one JSON object per frame, nothing else on stdout
     recs = [json.loads(ln) for ln in lines]
     assert [r["index"] for r in recs] == list(range(len(planes))) and all(len(r["points"]) == 2 for r in recs)
-    assert "warning" in stderr and "frames" in stderr  # the summary line went to stderr
+    assert "frames" in stderr  # the summary line went to stderr
     doc = json.loads((out / "m.json").read_text())
     assert doc["frames"] == recs
     warns = doc["summary"]["warnings"]
-    assert warns and all(w["fixation_xy"][0] < CAM.cx and {"index", "t_s", "point", "ttc_s"} <= set(w) for w in warns)
+    streams = {0: [(r["t_s"], r["valid"], r["looming_per_s"], r["looming_std_per_s"], r["segment"]) for r in recs]}
+    for k in (1, 2):
+        streams[k] = [(r["t_s"], p["valid"], p["looming_per_s"], p["looming_std_per_s"], p["segment"]) for r in recs for p in r["points"] if p["id"] == k]
+    expected = _expected_warnings(streams, WARN_S)
+    assert [(w["point"], w["t_s"]) for w in sorted(warns, key=lambda w: (w["t_s"], w["point"]))] == expected
+    assert ("warning" in stderr) == bool(expected)
+    if not any(r["looming_std_per_s"] is not None for r in recs):  # no sigma stated: warnings as before the confidence rule
+        assert warns
+    assert all(w["fixation_xy"][0] < CAM.cx and {"index", "t_s", "point", "ttc_s", "looming_std_per_s"} <= set(w) for w in warns)
     assert [p["id"] for p in doc["summary"]["points"]] == [1, 2]
     truth = doc["summary"]["truth"]  # the primary (on the near plane) against the labelled point within half a window
     assert truth["frames_compared"] >= 7 and truth["median_rel_error_approaching"] < 0.05

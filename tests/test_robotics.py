@@ -90,9 +90,30 @@ def _info_msg(store, ns: int, ros1: bool):
     return store.types["sensor_msgs/msg/CameraInfo"](**fields)
 
 
-def _messages(frames, encoding: str, drop: int | None, store, ros1: bool):
-    """(topic, type, log time, message) of the frames and one camera_info per frame, in time order."""
+IMU = "/imu/data"
+#: the IMU's angular velocity (its own frame), linear in time so that interpolating it is exact: rad/s at t s after T0_NS
+IMU_W = (lambda t: np.array([0.1 + 0.5 * t, -0.2 + 0.1 * t, 0.3 - 0.2 * t]))
+#: 50 Hz, from 43 ms before the first frame to 1.507 s after it (frames at 1.6 .. 2.2 s lie outside); 7 ms off the frames' stamps
+IMU_NS = [T0_NS - 43_000_000 + j * 20_000_000 for j in range(78)]
+
+
+def _imu_msgs(store, ros1: bool, stamps=IMU_NS):
+    """(topic, type, log time, message) of sensor_msgs/Imu readings of IMU_W."""
+    V, Q = store.types["geometry_msgs/msg/Vector3"], store.types["geometry_msgs/msg/Quaternion"]
     out = []
+    for ns in stamps:
+        w = IMU_W((ns - T0_NS) / 1e9)
+        msg = store.types["sensor_msgs/msg/Imu"](
+            header=_header(store, ns, ros1), orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0), orientation_covariance=np.zeros(9),
+            angular_velocity=V(x=w[0], y=w[1], z=w[2]), angular_velocity_covariance=np.zeros(9),
+            linear_acceleration=V(x=0.0, y=0.0, z=9.8), linear_acceleration_covariance=np.zeros(9))
+        out.append((IMU, "sensor_msgs/msg/Imu", ns + 1_000_000, msg))
+    return out
+
+
+def _messages(frames, encoding: str, drop: int | None, store, ros1: bool, imu: bool = False):
+    """(topic, type, log time, message) of the frames and one camera_info per frame (and IMU readings), in time order."""
+    out = _imu_msgs(store, ros1) if imu else []
     for i, f in enumerate(frames):
         ns = T0_NS + i * 1_000_000_000 // FPS
         if i != drop:
@@ -103,18 +124,19 @@ def _messages(frames, encoding: str, drop: int | None, store, ros1: bool):
     return sorted(out, key=lambda m: m[2])
 
 
-def write_ros1(path: Path, frames, encoding: str = "mono8", drop: int | None = None) -> Path:
+def write_ros1(path: Path, frames, encoding: str = "mono8", drop: int | None = None, imu: bool = False) -> Path:
     store = get_typestore(Stores.ROS1_NOETIC)
     with Writer1(path) as w:
         conns: dict[str, object] = {}
-        for topic, typ, ns, msg in _messages(frames, encoding, drop, store, True):
+        for topic, typ, ns, msg in _messages(frames, encoding, drop, store, True, imu):
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, typ, typestore=store)
             w.write(conns[topic], ns, store.serialize_ros1(msg, typ))
     return path
 
 
-def write_ros2(path: Path, frames, encoding: str, storage: StoragePlugin, drop: int | None = None, extra_topic: bool = False) -> Path:
+def write_ros2(path: Path, frames, encoding: str, storage: StoragePlugin, drop: int | None = None, extra_topic: bool = False,
+               imu: bool = False) -> Path:
     store = get_typestore(Stores.ROS2_HUMBLE)
     with Writer2(path, version=9, storage_plugin=storage) as w:
         conns: dict[str, object] = {}
@@ -123,14 +145,14 @@ def write_ros2(path: Path, frames, encoding: str, storage: StoragePlugin, drop: 
             w.write(s, T0_NS, store.serialize_cdr(store.types["std_msgs/msg/String"](data="hi"), "std_msgs/msg/String"))
             typ, msg = _image_msg(store, T0_NS, frames[0], "mono8", False)
             w.write(w.add_connection("/other/image_raw", typ, typestore=store), T0_NS, store.serialize_cdr(msg, typ))
-        for topic, typ, ns, msg in _messages(frames, encoding, drop, store, False):
+        for topic, typ, ns, msg in _messages(frames, encoding, drop, store, False, imu):
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, typ, typestore=store)
             w.write(conns[topic], ns, store.serialize_cdr(msg, typ))
     return path
 
 
-def write_plain_mcap(path: Path, frames, encoding: str = "bgr8", drop: int | None = None, extra: dict | None = None) -> Path:
+def write_plain_mcap(path: Path, frames, encoding: str = "bgr8", drop: int | None = None, extra: dict | None = None, imu: bool = False) -> Path:
     """A plain MCAP file as a robot's recorder writes it: ros2msg schemas, CDR messages (``mcap`` directly)."""
     from mcap.writer import Writer
 
@@ -139,7 +161,7 @@ def write_plain_mcap(path: Path, frames, encoding: str = "bgr8", drop: int | Non
         w = Writer(fh)
         w.start(profile="ros2", library="test")
         chans: dict[str, int] = {}
-        msgs = _messages(frames, encoding, drop, store, False)
+        msgs = _messages(frames, encoding, drop, store, False, imu)
         for topic, typ, ns, msg in msgs:
             if topic not in chans:
                 text = store.generate_msgdef(typ, ros_version=2)[0]
@@ -250,7 +272,9 @@ def test_a_dropped_frame_is_a_longer_step(frames, tmp_path, capsys):
 def test_out_mcap_reads_back_with_the_json_values(frames, tmp_path, capsys):
     src = write_ros1(tmp_path / "run.bag", frames)
     out = tmp_path / "out" / "looming.mcap"
-    code, _, err = _run([str(src), *ARGS, "--grid", "1x2", "--out-mcap", str(out), "--json-out", str(tmp_path / "r.json")], capsys)
+    # --warn-ttc 60: a warning wherever the approach is confidently faster than a minute, whatever sigma the method states
+    args = [a for a in ARGS if a not in ("--warn-ttc", "4")] + ["--warn-ttc", "60"]
+    code, _, err = _run([str(src), *args, "--grid", "1x2", "--out-mcap", str(out), "--json-out", str(tmp_path / "r.json")], capsys)
     assert code == 0, err
     doc = json.loads((tmp_path / "r.json").read_text())
     with open(out, "rb") as fh:
@@ -278,7 +302,7 @@ def test_out_mcap_reads_back_with_the_json_values(frames, tmp_path, capsys):
         assert ov["format"] == "jpeg" and img.shape == (CAM.height, CAM.width, 3)
     warns = [(m["point"], m["index"]) for _, m in msgs.get("/looming/warnings", [])]
     assert warns == [(w["point"], w["index"]) for w in doc["summary"]["warnings"]]
-    assert warns, "the approach should raise a --warn-ttc 4 warning"
+    assert warns, "the approach should raise a --warn-ttc 60 warning"
 
 
 def test_an_interrupted_run_leaves_a_readable_mcap(frames, tmp_path, capsys, monkeypatch):
@@ -428,3 +452,84 @@ def test_bad_inputs_are_one_line(frames, tmp_path, capsys, monkeypatch):
     for args in ([str(bag)], [str(bag), "--list-topics"]):
         code, _, err = _run([*args, *ARGS], capsys)
         assert "needs the robotics extra: pip install 'looming[robotics]'" in _one_error_line(code, err)
+
+
+# -- an IMU beside the images: the gyro of ``looming estimate --imu-topic`` -----------------------------------------
+
+#: an IMU mounted in a ROS body frame (x forward, y left, z up) on a camera (optical frame: x right, y down, z forward)
+BODY_TO_OPTICAL = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])
+
+
+@pytest.mark.parametrize("kind", ["ros1", "rosbag2 mcap", "plain mcap"])
+def test_imu_topic_is_interpolated_to_each_image_and_turned_into_the_camera_frame(kind, frames, tmp_path, capsys):
+    if kind == "ros1":
+        src = write_ros1(tmp_path / "imu.bag", frames, imu=True)
+    elif kind == "rosbag2 mcap":
+        src = write_ros2(tmp_path / "imu_ros2", frames, "mono8", StoragePlugin.MCAP, imu=True)
+    else:
+        src = write_plain_mcap(tmp_path / "imu.mcap", frames, "mono8", imu=True)
+    doc = _json_run(src, capsys, "--imu-topic", IMU, "--imu-to-camera", "0,-1,0, 0,0,-1, 1,0,0")
+    t = np.array([f["t_s"] for f in doc["frames"]])
+    inside = t <= 1.507
+    assert [f["gyro"] for f in doc["frames"]] == list(inside) and inside.sum() == 8
+    for f in doc["frames"]:
+        if f["gyro"]:  # linear readings: the interpolation at the image's stamp is exact
+            np.testing.assert_allclose(f["gyro_rad_s"], BODY_TO_OPTICAL @ IMU_W(f["t_s"]), atol=1e-9)
+        else:
+            assert f["gyro_rad_s"] is None
+    g, bag = doc["summary"]["gyro"], doc["summary"]["bag"]
+    assert g["source"] == f"topic {IMU}" and (g["frames_with_reading"], g["frames_without_reading"]) == (8, 4)
+    assert bag["imu"]["topic"] == IMU and bag["imu"]["clock"] == "header stamp" and bag["imu"]["readings_dropped"] == 0
+    np.testing.assert_allclose(bag["imu"]["imu_to_camera"], BODY_TO_OPTICAL)
+    assert sum(f["valid"] for f in doc["frames"]) >= N - 4
+    # the API: the identity by default, readings asked frame by frame
+    s = robotics.open_robotics(src, imu_topic=IMU)
+    try:
+        got = [(f.t_s, s.angular_velocity_at(f.t_s)) for f in s]
+    finally:
+        s.close()
+    assert [w is not None for _, w in got] == list(inside)
+    np.testing.assert_allclose([w for _, w in got if w is not None], [IMU_W(t) for t, w in got if w is not None], atol=1e-9)
+
+
+def test_imu_topic_errors_are_one_line(frames, tmp_path, capsys):
+    bag = write_ros1(tmp_path / "imu.bag", frames[:3], imu=True)
+    plain = write_ros1(tmp_path / "plain.bag", frames[:3])
+    cases = [
+        ([str(plain), "--imu-topic", IMU], f"no topic {IMU} in {plain}; IMU topics: none; its topics: {INFO} (sensor_msgs/CameraInfo), "
+                                           f"{TOPIC} (sensor_msgs/Image)"),
+        ([str(bag), "--imu-topic", TOPIC], f"topic {TOPIC} is sensor_msgs/Image, not sensor_msgs/Imu; IMU topics: {IMU}"),
+        ([str(bag), "--imu-topic", IMU, "--imu-to-camera", "1,0,0"], "--imu-to-camera must be 9 numbers"),
+        ([str(bag), "--imu-topic", IMU, "--imu-to-camera", "2,0,0,0,1,0,0,0,1"], "is not a rotation"),
+        ([str(bag), "--imu-topic", IMU, "--imu-to-camera", "-1,0,0,0,1,0,0,0,1"], "is not a rotation"),
+        ([str(bag), "--imu-to-camera", "1,0,0,0,1,0,0,0,1"], "--imu-to-camera needs --imu-topic"),
+        ([str(bag), "--imu-topic", IMU, "--gyro", str(tmp_path / "g.csv")], "give --gyro or --imu-topic, not both"),
+    ]
+    for args, msg in cases:
+        code, _, err = _run([*args, *ARGS], capsys)
+        assert msg in _one_error_line(code, err), args
+    # the IMU listed for what it is
+    code, out, _ = _run([str(bag), "--list-topics"], capsys)
+    assert any(ln.split()[:2] == [IMU, "sensor_msgs/Imu"] and ln.split()[-1] == "imu" for ln in out.splitlines())
+    # the IMU's clock ahead of the camera's by 0.1 s: --gyro-time-offset 0.1 reads it at each stamp + 0.1 s
+    doc = _json_run(bag, capsys, "--imu-topic", IMU, "--gyro-time-offset", "0.1")
+    for f in doc["frames"]:
+        np.testing.assert_allclose(f["gyro_rad_s"], IMU_W(f["t_s"] + 0.1), atol=1e-9)
+
+
+def test_mcap_warnings_state_the_2_sigma_upper_end(tmp_path):
+    out = tmp_path / "w.mcap"
+    sink = robotics.McapResultSink(out, T0_NS, "cam")
+    for i in range(3):
+        sink.write({"index": i, "t_s": i / FPS, "looming_per_s": 0.5, "looming_std_per_s": 0.05, "ttc_s": 2.0, "slant_deg": None,
+                    "fixation_xy": [80.0, 60.0], "valid": True, "reason": "", "segment": 0, "warning": i >= 1, "gyro": True})
+    sink.close()
+    msgs: dict[str, list] = {}
+    with open(out, "rb") as fh:
+        for _, channel, message in make_reader(fh).iter_messages():
+            msgs.setdefault(channel.topic, []).append(json.loads(message.data))
+    warns, pts = msgs["/looming/warnings"], msgs["/looming/points"]
+    assert len(warns) == 1 and warns[0]["index"] == 1 and len(pts) == 3
+    assert warns[0]["message"] == "point 0: time to contact 2.00 s (at most 2.50 s, 2 sigma)"
+    assert warns[0]["ttc_upper_s"] == pytest.approx(2.5) and warns[0]["looming_std_per_s"] == 0.05
+    assert all(p["gyro"] is True and p["looming_std_per_s"] == 0.05 for p in pts)

@@ -20,7 +20,7 @@ from ..core.results import LoomingError
 from ..core.signals import Terminated
 from .common import check_methods, check_outputs, progress_bar
 
-__all__ = ["register", "parse_fixation", "parse_xy", "parse_grid", "camera_for"]
+__all__ = ["register", "parse_fixation", "parse_xy", "parse_grid", "parse_matrix", "camera_for"]
 
 DEFAULT_HFOV_DEG = 60.0
 
@@ -64,6 +64,20 @@ def parse_grid(text: str) -> tuple[int, int]:
     if not (1 <= r <= 64 and 1 <= c <= 64):
         raise LoomingError(f"--grid must have 1 to 64 rows and columns, got {text!r}")
     return (r, c)
+
+
+def parse_matrix(text: str, option: str) -> list[float]:
+    """9 numbers (row-major 3 x 3), separated by commas or spaces -> a list; LoomingError naming ``option`` otherwise."""
+    parts = [p for p in text.replace(",", " ").replace(";", " ").split() if p]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise LoomingError(f"{option} must be 9 numbers, row-major (e.g. 1,0,0,0,1,0,0,0,1), got {text!r}") from None
+    if len(vals) != 9:
+        raise LoomingError(f"{option} must be 9 numbers, row-major (e.g. 1,0,0,0,1,0,0,0,1), got {len(vals)}")
+    if not all(math.isfinite(v) for v in vals):
+        raise LoomingError(f"{option} must be finite, got {text!r}")
+    return vals
 
 
 def camera_for(
@@ -133,7 +147,7 @@ def estimate(
     points: int = typer.Option(0, "--points", help="also track N textured points spread over the view (a looming map)"),
     grid: Optional[str] = typer.Option(None, "--grid", help="also track one point per cell of a ROWSxCOLS grid (a looming map), e.g. 3x4"),
     map_window_px: Optional[int] = typer.Option(None, "--map-window-px", help="window of the looming map's points (default: the window, at most 96)"),
-    warn_ttc: Optional[float] = typer.Option(None, "--warn-ttc", help="warn when a point's time to contact stays under this (seconds; frames without --fps)"),
+    warn_ttc: Optional[float] = typer.Option(None, "--warn-ttc", help="warn when a point's time to contact stays under this with confidence (seconds; frames without --fps): where the method states a sigma, when L - 2 sigma > 1/T (the upper end of the 2-sigma interval of the time to contact is under T); where it states none, when the time to contact is under T"),
     warn_frames: int = typer.Option(3, "--warn-frames", help="valid frames in a row under --warn-ttc that raise the warning"),
     truth: Optional[Path] = typer.Option(None, "--truth", help="truth.json of the sequence (../shared/data/real format): drawn in the plot, compared in the summary"),
     csv_path: Optional[Path] = typer.Option(None, "--csv", help="write one row per frame (flushed as it goes)"),
@@ -148,14 +162,24 @@ def estimate(
     camera_info_topic: Optional[str] = typer.Option(None, "--camera-info-topic", help="camera_info topic of the calibration (default: the image topic's, or the only one)"),
     list_topics: bool = typer.Option(False, "--list-topics", help="list the topics of a ROS bag or MCAP file and exit"),
     out_mcap: Optional[Path] = typer.Option(None, "--out-mcap", help="write the results as MCAP: /looming/points, /looming/warnings, /looming/overlay"),
+    gyro: Optional[Path] = typer.Option(None, "--gyro", help="CSV of the camera's angular velocity, header t_s,wx_rad_s,wy_rad_s,wz_rad_s: seconds (the video's clock plus --gyro-time-offset; a bag's: since its first frame's stamp) and rad/s in the camera frame (x right, y down, z along the optical axis); read at each frame's time by linear interpolation, no reading outside its span"),
+    gyro_time_offset: Optional[float] = typer.Option(None, "--gyro-time-offset", help="the gyro's clock minus the video's, seconds (the reading at video time t is the gyro's at t + S; default 0)"),
+    imu_topic: Optional[str] = typer.Option(None, "--imu-topic", help="sensor_msgs/Imu topic of a ROS bag or MCAP file: its angular_velocity, interpolated to each image's stamp, is the gyro"),
+    imu_to_camera: Optional[str] = typer.Option(None, "--imu-to-camera", help="rotation from the IMU's frame to the camera's (x right, y down, z forward: the camera optical frame), 9 numbers row-major, w_cam = R w_imu (default: the identity, an IMU whose axes are the camera optical frame's); e.g. 0,-1,0,0,0,-1,1,0,0 for an IMU in a ROS body frame (x forward, y left, z up)"),
 ) -> None:
-    """Looming (1/time to contact) of surface points tracked through a video, image folder or camera."""
+    """Looming (1/time to contact) of surface points tracked through a video, image folder or camera.
+
+    With a gyro (--gyro CSV, or a bag's --imu-topic) each point's method is given the camera's angular
+    velocity as that of its virtually fixated view; the JSON and CSV say which frames had a reading.
+    """
     import itertools
 
     from ..core.io import writable_path
     from ..core.methods import DEFAULT_METHOD
     from ..video import (
         CsvFrameWriter,
+        GyroFeed,
+        GyroSeries,
         JsonlWriter,
         OverlayWriter,
         VideoLoomingEstimator,
@@ -184,9 +208,9 @@ def estimate(
     from ..video import robotics
 
     bag = robotics.is_robotics_path(source)
-    if list_topics or topic is not None or camera_info_topic is not None:
+    if list_topics or topic is not None or camera_info_topic is not None or imu_topic is not None:
         if not bag:
-            raise LoomingError(f"--list-topics, --topic and --camera-info-topic are for ROS bags and MCAP files, not {source}")
+            raise LoomingError(f"--list-topics, --topic, --camera-info-topic and --imu-topic are for ROS bags and MCAP files, not {source}")
         if list_topics:
             typer.echo(robotics.format_topics(robotics.list_topics(source)))
             return
@@ -194,17 +218,29 @@ def estimate(
         raise LoomingError("--fps does not apply to a bag: its frames are timed by their header stamps")
     if out_mcap is not None:
         robotics.check_output_path(out_mcap, source)
+    if gyro is not None and imu_topic is not None:
+        raise LoomingError("give --gyro or --imu-topic, not both")
+    if gyro_time_offset is not None:
+        if gyro is None and imu_topic is None:
+            raise LoomingError("--gyro-time-offset needs --gyro or --imu-topic")
+        if not math.isfinite(gyro_time_offset):
+            raise LoomingError(f"--gyro-time-offset must be finite, got {gyro_time_offset:g}")
+    offset = float(gyro_time_offset or 0.0)
+    if imu_to_camera is not None and imu_topic is None:
+        raise LoomingError("--imu-to-camera needs --imu-topic")
+    imu_R = robotics.imu_to_camera_rotation(parse_matrix(imu_to_camera, "--imu-to-camera")) if imu_to_camera is not None else None
+    gyro_series = GyroSeries.from_csv(gyro) if gyro is not None else None  # a malformed file is one line, before any output
     fix = parse_fixation(fixation)
     pp = parse_xy(principal_point, "--principal-point") if principal_point is not None else None
     grid_rc = parse_grid(grid) if grid is not None else None
-    check_outputs([("input video", source), ("calibration file", calibration), ("truth file", truth)],
+    check_outputs([("input video", source), ("calibration file", calibration), ("truth file", truth), ("gyro file", gyro)],
                   [("--csv", csv_path), ("--json-out", json_out), ("--overlay", overlay), ("--plot", plot), ("--out-mcap", out_mcap)])
     for path, what in ((csv_path, "CSV"), (json_out, "JSON"), (overlay, "overlay video"), (plot, "plot"), (out_mcap, "MCAP")):
         if path is not None:
             writable_path(path, what)  # fail now, not after the whole video
     truth_seq = load_truth(truth) if truth is not None else None
     method = check_methods([method or DEFAULT_METHOD])[0]
-    src = robotics.open_robotics(source, topic, camera_info_topic) if bag else open_source(source, fps=fps)
+    src = robotics.open_robotics(source, topic, camera_info_topic, imu_topic, imu_R) if bag else open_source(source, fps=fps)
     time_unit = getattr(src, "time_unit", "s")
     bag_cal = getattr(src, "calibration", None) if focal_px is None and hfov_deg is None and calibration is None else None
     mcap_w = None
@@ -219,6 +255,13 @@ def estimate(
                                         refixate=refixate, warn_ttc_s=warn_ttc, warn_frames=warn_frames, map_window_px=map_window_px)
         except LoomingError as exc:
             raise _window_error(exc, window_px) from None
+        if gyro_series is not None and time_unit != "s":
+            raise LoomingError("--gyro needs the frames' times in seconds: give the image sequence's --fps")
+        feed = None
+        if gyro_series is not None:
+            feed = GyroFeed(est, gyro_series.shifted(offset))
+        elif imu_topic is not None:
+            feed = GyroFeed(est, lambda t: src.angular_velocity_at(t + offset))
         for w in (warning, "warning: an image sequence states no frame rate and no --fps was given: times count frames "
                            "(looming per frame, time to contact in frames)" if time_unit == "frame" else None):
             if w:
@@ -250,7 +293,13 @@ def estimate(
     if n_map:
         meta["map"] = {**({"grid": list(grid_rc)} if grid_rc else {"points": points}), "window_px": est.map_window_px}
     if warn_ttc is not None:
-        meta["warn_ttc"] = {"ttc": warn_ttc, "frames": warn_frames, "unit": time_unit}
+        meta["warn_ttc"] = {"ttc": warn_ttc, "frames": warn_frames, "unit": time_unit, "rule": "L - 2 sigma > 1/ttc where sigma is stated, else L > 1/ttc"}
+    meta["gyro"] = None
+    if feed is not None:
+        meta["gyro"] = {"source": f"file {gyro}" if gyro is not None else f"topic {imu_topic}", "time_offset_s": offset,
+                        "method_reads_gyro": bool(est.uses_gyro)}
+        if gyro_series is not None:
+            meta["gyro"]["span_s"] = [round(t - offset, 9) for t in gyro_series.span_s]  # on the video's clock
     total = len(src) if hasattr(src, "__len__") and len(src) else None
     if max_frames is not None and total is not None:
         total = min(total, max_frames)
@@ -268,6 +317,8 @@ def estimate(
         if bar is not None:
             bar.stop()
         done = {**meta, "complete": error is None}
+        if feed is not None:
+            done["gyro"] = {**meta["gyro"], "frames_with_reading": feed.frames_with, "frames_without_reading": feed.frames_without}
         if bag:
             done["bag"] = src.meta()
         if truth_seq is not None:
@@ -294,7 +345,8 @@ def estimate(
     try:
         # the console script's signal handling (looming.core.signals) ignores every signal after the
         # first, so a second Ctrl-C or a SIGTERM cannot cut the writers' finishing (the JSON) short
-        records = process_stream(frames, est, csv_w, ov, on_frame=on_frame, finish=finish, sinks=sinks, time_unit=time_unit)
+        records = process_stream(frames, feed if feed is not None else est, csv_w, ov, on_frame=on_frame, finish=finish, sinks=sinks,
+                                 time_unit=time_unit)
     except KeyboardInterrupt as exc:
         # one line, and the exit code of the signal
         saved = ", ".join(str(p) for p in (csv_path, json_out, out_mcap) if p is not None)
@@ -307,11 +359,16 @@ def estimate(
         src.close()
     if getattr(src, "skipped", 0):
         typer.echo(f"warning: {src.skipped} frames of {src.topic} skipped: their header stamp is not after the previous frame's", err=True)
+    if feed is not None and feed.frames_without:
+        where = f"the span of {gyro}" if gyro is not None else f"the span of {imu_topic}'s readings"
+        typer.echo(f"warning: {feed.frames_without} of {len(records)} frames lie outside {where}"
+                   f"{' (with --gyro-time-offset ' + format(offset, 'g') + ' s)' if offset else ''}: no gyro reading for them", err=True)
     if not as_json:
-        typer.echo(_summary_line(summarize_records(records), est.method_name, time_unit), err=jsonl)
+        gyro_counts = (feed.frames_with, feed.frames_without) if feed is not None else None
+        typer.echo(_summary_line(summarize_records(records), est.method_name, time_unit, gyro_counts), err=jsonl)
 
 
-def _summary_line(s: dict[str, Any], method: str, time_unit: str) -> str:
+def _summary_line(s: dict[str, Any], method: str, time_unit: str, gyro: tuple[int, int] | None = None) -> str:
     """One line: frames, validity, the approaching frames' median looming and the least time to contact, warnings."""
     per, unit = ("/s", "s") if time_unit == "s" else ("/frame", "frames")
     txt = f"{s['frames']} frames, {100 * s['valid_fraction']:.0f}% valid"
@@ -328,6 +385,8 @@ def _summary_line(s: dict[str, Any], method: str, time_unit: str) -> str:
     if s["warnings"]:
         w = s["warnings"][0]
         txt += f"; {len(s['warnings'])} warning{'s' if len(s['warnings']) > 1 else ''}, the first at {_at(w['t_s'], time_unit)} (point {w['point']})"
+    if gyro is not None:
+        txt += f"; gyro at {gyro[0]} of {gyro[0] + gyro[1]} frames" + (f" ({gyro[1]} outside its span)" if gyro[1] else "")
     return txt + f" [{method}]"
 
 

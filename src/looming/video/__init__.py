@@ -2,7 +2,8 @@
 
 * :mod:`.sources`: video files, image folders or globs, cameras (:func:`open_source`);
 * :mod:`.tracking`: following a surface point, re-acquiring it after a loss;
-* :mod:`.virtual`: the ``K R K^-1`` rotation that fixates it in software;
+* :mod:`.virtual`: the ``K R K^-1`` rotation that fixates it in software, and
+  a gyro's reading carried into the virtual view (:func:`virtual_angular_velocity`);
 * :mod:`.calibration`: OpenCV and ROS calibration files, lens distortion;
 * :mod:`.context`, :mod:`.points`: one frame shared by every point; one
   tracked, measured and re-fixated point; time-to-contact alarms;
@@ -17,9 +18,9 @@ Nothing here imports the command line; matplotlib only when a plot is drawn.
 
 from .calibration import CameraCalibration, load_calibration
 from .context import FrameContext
-from .estimator import TtcWarning, VideoFrameResult, VideoLoomingEstimator
+from .estimator import GyroFeed, GyroSeries, TtcWarning, VideoFrameResult, VideoLoomingEstimator
 from .pipeline import process_stream, window_quad
-from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_patch_px, default_window_px
+from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_patch_px, default_window_px, ttc_below
 from .records import CSV_FIELDS, csv_fields, frame_record, result_document, summarize_records, warning_events
 from .sources import (
     IMAGE_SUFFIXES,
@@ -43,7 +44,9 @@ from .tracking import (
 from .truth import TruthSequence, load_truth
 from .virtual import (
     VirtualFixation,
+    camera_rotation_from_gyro,
     default_crop_px,
+    virtual_angular_velocity,
     virtual_fixation_frame,
     virtual_fixation_homography,
     virtual_window_inside,
@@ -66,10 +69,13 @@ __all__ = [
     "VideoLoomingEstimator",
     "VideoFrameResult",
     "TtcWarning",
+    "GyroSeries",
+    "GyroFeed",
     "FixatedPoint",
     "PointSettings",
     "Region",
     "TtcAlarm",
+    "ttc_below",
     "choose_points",
     "default_patch_px",
     "default_window_px",
@@ -103,6 +109,8 @@ __all__ = [
     "virtual_fixation_frame",
     "virtual_fixation_homography",
     "virtual_window_inside",
+    "virtual_angular_velocity",
+    "camera_rotation_from_gyro",
     "CsvFrameWriter",
     "JsonlWriter",
     "RecordSink",

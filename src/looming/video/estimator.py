@@ -33,33 +33,50 @@ replaced point's last image motion when that is more (a fast pan).  ``refixate=F
 keeps trying to re-acquire it, as before.
 
 **Warnings** (``warn_ttc_s``): a point whose time to contact stays below
-``warn_ttc_s`` for ``warn_frames`` valid frames raises a warning
-(:class:`looming.video.points.TtcAlarm`); each frame's result lists the
-warnings that began in it.
+``warn_ttc_s`` *with confidence* for ``warn_frames`` valid frames raises a
+warning (:class:`looming.video.points.TtcAlarm`): where the estimate states
+its standard error ``sigma`` (``looming_std_per_s``), a frame counts when
+``L - 2 sigma > 1 / warn_ttc_s`` (the upper end of the 2-sigma interval of
+the time to contact is below the threshold); where it states none (NaN),
+when ``0 < ttc_s < warn_ttc_s``.  Each frame's result lists the warnings
+that began in it.
+
+**A gyro** (``angular_velocity_rad_s`` of :meth:`VideoLoomingEstimator.update`):
+the camera's angular velocity at the frame, in its own frame (x right, y
+down, z along the optical axis, rad/s).  Each point's method measures in
+its virtually fixated view, so it gets the angular velocity of that virtual
+camera in the virtual camera's frame
+(:func:`looming.video.virtual.virtual_angular_velocity`); methods that do
+not read a gyro (:attr:`VideoLoomingEstimator.uses_gyro`) ignore it.
+:class:`GyroFeed` hands an estimator the reading of a :class:`GyroSeries`
+(a gyro CSV) or of any function of the frame time at each frame.
 """
 
 from __future__ import annotations
 
+import csv
 import math
+import os
 from dataclasses import dataclass, field, replace
-from typing import Any
+from pathlib import Path
+from typing import Any, Callable
 
 import numpy as np
 
 from ..core.geometry import Camera
 from ..core.methods import DEFAULT_METHOD, parse_method_spec
 from ..core.results import LoomingError, LoomingEstimate
-from ..core.validate import check_int, check_real, check_time, check_xy
+from ..core.validate import check_int, check_optional_angular_velocity, check_real, check_time, check_xy
 from .calibration import CameraCalibration
 from .context import FrameContext
-from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_window_px, largest_window_px
+from .points import FixatedPoint, PointSettings, Region, TtcAlarm, choose_points, default_window_px, largest_window_px, ttc_upper_s
 from .tracking import TrackerConfig
 from .virtual import default_crop_px
 
 #: the reason of every point in a float frame holding NaN or infinite pixels
 NON_FINITE_FRAME = "the frame holds non-finite pixels (NaN or inf)"
 
-__all__ = ["VideoLoomingEstimator", "VideoFrameResult", "TtcWarning"]
+__all__ = ["VideoLoomingEstimator", "VideoFrameResult", "TtcWarning", "GyroSeries", "GyroFeed", "GYRO_CSV_COLUMNS", "MAX_GYRO_RAD_S"]
 
 _FIXATION_AUTO = "auto"
 #: the automatic fixation leaves its most textured candidate only for one looming this much more (15 %):
@@ -71,17 +88,26 @@ ROOM_FRAMES = 3
 
 @dataclass(frozen=True)
 class TtcWarning:
-    """A warning that began in a frame: ``point_id``'s time to contact has stayed below the threshold."""
+    """A warning that began in a frame: ``point_id``'s time to contact has stayed below the threshold.
+
+    ``looming_std_per_s`` is the estimate's standard error (NaN when its
+    method states none) and ``ttc_upper_s`` the upper end of the 2-sigma
+    interval of the time to contact (:func:`looming.video.points.ttc_upper_s`).
+    """
 
     point_id: int
     t_s: float
     ttc_s: float
     looming_per_s: float
     fixation_xy: tuple[float, float] | None
+    looming_std_per_s: float = math.nan
+    ttc_upper_s: float = math.nan
 
     def to_dict(self) -> dict[str, Any]:
         xy = None if self.fixation_xy is None else [round(float(self.fixation_xy[0]), 3), round(float(self.fixation_xy[1]), 3)]
-        return {"point": self.point_id, "t_s": self.t_s, "ttc_s": round(self.ttc_s, 4), "looming_per_s": round(self.looming_per_s, 6), "fixation_xy": xy}
+        sd, up = self.looming_std_per_s, self.ttc_upper_s
+        return {"point": self.point_id, "t_s": self.t_s, "ttc_s": round(self.ttc_s, 4), "looming_per_s": round(self.looming_per_s, 6), "fixation_xy": xy,
+                "looming_std_per_s": round(sd, 6) if math.isfinite(sd) else None, "ttc_upper_s": round(up, 4) if math.isfinite(up) else None}
 
 
 @dataclass(frozen=True)
@@ -91,6 +117,155 @@ class VideoFrameResult:
     primary: LoomingEstimate
     points: tuple[LoomingEstimate, ...] = ()
     warnings: tuple[TtcWarning, ...] = ()
+
+
+#: the columns of a gyro CSV (``looming estimate --gyro``): time, and the camera's angular velocity in its frame
+GYRO_CSV_COLUMNS = ("t_s", "wx_rad_s", "wy_rad_s", "wz_rad_s")
+#: a gyro reading beyond this (rad/s, any axis) is no camera's (:func:`looming.core.validate.check_optional_angular_velocity`)
+MAX_GYRO_RAD_S = 100.0
+
+
+@dataclass(frozen=True)
+class GyroSeries:
+    """A gyro's readings over time, read at any time by linear interpolation.
+
+    Attributes
+    ----------
+    t_s : ndarray (N,)
+        Times of the readings in seconds of the gyro's clock, strictly increasing (N >= 2).
+    w_rad_s : ndarray (N, 3)
+        The camera's angular velocity at each, rad/s, in the camera frame (x right, y down,
+        z along the optical axis); finite, each component at most :data:`MAX_GYRO_RAD_S`.
+    source : str
+        Where they came from (for messages).
+    """
+
+    t_s: np.ndarray
+    w_rad_s: np.ndarray
+    source: str = "gyro"
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.t_s, dtype=np.float64).reshape(-1)
+        w = np.asarray(self.w_rad_s, dtype=np.float64)
+        if w.ndim != 2 or w.shape != (t.size, 3):
+            raise LoomingError(f"{self.source}: the readings must be {t.size} x 3 angular velocities, got shape {w.shape}")
+        if t.size < 2:
+            raise LoomingError(f"{self.source}: {t.size} gyro reading(s); at least two are needed to interpolate")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(w))):
+            raise LoomingError(f"{self.source}: the gyro readings must be finite (NaN or inf found)")
+        if np.any(np.diff(t) <= 0):
+            i = int(np.argmax(np.diff(t) <= 0)) + 1
+            raise LoomingError(f"{self.source}: reading {i} at t_s {t[i]!r} is not after the one before ({t[i - 1]!r}); times must increase")
+        if np.any(np.abs(w) > MAX_GYRO_RAD_S):
+            raise LoomingError(f"{self.source}: a gyro reading of {float(np.abs(w).max()):g} rad/s is beyond any camera's "
+                               f"(|w| <= {MAX_GYRO_RAD_S:g} rad/s; degrees per second?)")
+        object.__setattr__(self, "t_s", t)
+        object.__setattr__(self, "w_rad_s", w)
+
+    @property
+    def span_s(self) -> tuple[float, float]:
+        """The first and last reading's times."""
+        return float(self.t_s[0]), float(self.t_s[-1])
+
+    def at(self, t_s: float) -> tuple[float, float, float] | None:
+        """The reading at ``t_s`` by linear interpolation between the readings around it; None outside their span."""
+        t = float(t_s)
+        ts = self.t_s
+        if not (ts[0] <= t <= ts[-1]):
+            return None
+        i = int(np.searchsorted(ts, t, side="right")) - 1
+        if i >= ts.size - 1:
+            w = self.w_rad_s[-1]
+        else:
+            a = (t - ts[i]) / (ts[i + 1] - ts[i])
+            w = (1.0 - a) * self.w_rad_s[i] + a * self.w_rad_s[i + 1]
+        return (float(w[0]), float(w[1]), float(w[2]))
+
+    @classmethod
+    def from_csv(cls, path: str | os.PathLike) -> "GyroSeries":
+        """Read a gyro CSV: a header naming :data:`GYRO_CSV_COLUMNS` (in any order; other columns are
+        ignored), then one reading a row.  Anything malformed is a LoomingError of one line."""
+        p = Path(path)
+        if not p.exists():
+            raise LoomingError(f"no such gyro file: {p}")
+        if p.is_dir():
+            raise LoomingError(f"gyro file {p} is a folder, not a CSV file")
+        try:
+            with open(p, newline="", encoding="utf-8-sig") as fh:
+                rows = list(csv.reader(fh))
+        except UnicodeDecodeError:
+            raise LoomingError(f"gyro file {p} is not a text CSV file") from None
+        except (OSError, csv.Error) as exc:
+            raise LoomingError(f"cannot read gyro file {p}: {getattr(exc, 'strerror', None) or exc}") from None
+        numbered = [(k + 1, r) for k, r in enumerate(rows) if any(c.strip() for c in r)]
+        if not numbered:
+            raise LoomingError(f"gyro file {p} is empty (it needs a header {','.join(GYRO_CSV_COLUMNS)} and readings)")
+        _, header = numbered[0]
+        names = [c.strip() for c in header]
+        missing = [c for c in GYRO_CSV_COLUMNS if c not in names]
+        if missing:
+            raise LoomingError(f"gyro file {p}: its header {','.join(names)[:120]!r} lacks {', '.join(missing)} "
+                               f"(the columns are {','.join(GYRO_CSV_COLUMNS)})")
+        cols = [names.index(c) for c in GYRO_CSV_COLUMNS]
+        vals = np.empty((len(numbered) - 1, 4))
+        for j, (line, row) in enumerate(numbered[1:]):
+            for k, (name, c) in enumerate(zip(GYRO_CSV_COLUMNS, cols)):
+                text = row[c].strip() if c < len(row) else ""
+                if not text:
+                    raise LoomingError(f"gyro file {p} line {line}: no {name}")
+                try:
+                    v = float(text)
+                except ValueError:
+                    raise LoomingError(f"gyro file {p} line {line}: {name} is not a number ({text[:40]!r})") from None
+                if not math.isfinite(v):
+                    raise LoomingError(f"gyro file {p} line {line}: {name} must be finite, got {text[:40]!r}")
+                if k > 0 and abs(v) > MAX_GYRO_RAD_S:
+                    raise LoomingError(f"gyro file {p} line {line}: {name} = {v:g} rad/s is beyond any camera's "
+                                       f"(|w| <= {MAX_GYRO_RAD_S:g} rad/s; degrees per second?)")
+                vals[j, k] = v
+            if j and not vals[j, 0] > vals[j - 1, 0]:
+                raise LoomingError(f"gyro file {p} line {line}: t_s {vals[j, 0]:g} is not after the reading before ({vals[j - 1, 0]:g}); "
+                                   "times must increase")
+        return cls(vals[:, 0], vals[:, 1:], f"gyro file {p}")
+
+    def shifted(self, offset_s: float) -> Callable[[float], tuple[float, float, float] | None]:
+        """The reading at a video time ``t``, ``at(t + offset_s)`` (``offset_s``: the gyro's clock minus the video's)."""
+        off = float(offset_s)
+        return lambda t: self.at(t + off)
+
+
+class GyroFeed:
+    """An estimator given, at each frame, the gyro reading ``reading_at(t_s)`` (None: no reading then).
+
+    What ``looming estimate --gyro`` (or ``--imu-topic``) hands
+    :func:`looming.video.process_stream`: ``update_frame(frame, t_s)`` looks
+    the reading up and passes it on; every other attribute is the
+    estimator's.  :attr:`frames_with` and :attr:`frames_without` count the
+    frames that had a reading and those that had none (outside the gyro's span).
+    """
+
+    def __init__(self, estimator: "VideoLoomingEstimator", reading_at: Callable[[float], Any]) -> None:
+        self.estimator = estimator
+        self.reading_at = reading_at
+        self.frames_with = 0
+        self.frames_without = 0
+
+    def update_frame(self, frame: np.ndarray, t_s: float, slant_rate_rad_s: float | None = None) -> "VideoFrameResult":
+        w = self.reading_at(float(t_s))
+        res = self.estimator.update_frame(frame, t_s, slant_rate_rad_s, angular_velocity_rad_s=w)
+        if w is None:
+            self.frames_without += 1
+        else:
+            self.frames_with += 1
+        return res
+
+    def update(self, frame: np.ndarray, t_s: float, slant_rate_rad_s: float | None = None) -> LoomingEstimate:
+        return self.update_frame(frame, t_s, slant_rate_rad_s).primary
+
+    def __getattr__(self, name: str) -> Any:
+        if name == "estimator":  # not set yet (copy, pickle)
+            raise AttributeError(name)
+        return getattr(self.estimator, name)
 
 
 @dataclass
@@ -150,7 +325,9 @@ class VideoLoomingEstimator:
     reacquire_frames : int
         Frames of failed re-acquisition of a lost point before it is replaced.
     warn_ttc_s : float, optional
-        Warn when a point's time to contact stays below this many seconds (of the frames' clock).
+        Warn when a point's time to contact stays below this many seconds (of the frames' clock)
+        with confidence: where the estimate states a sigma, ``L - 2 sigma > 1 / warn_ttc_s``;
+        where it states none, ``ttc_s < warn_ttc_s`` (module docstring).
     warn_frames : int
         For this many valid frames.
     probe_s, probe_candidates, probe_max_frames
@@ -172,7 +349,9 @@ class VideoLoomingEstimator:
     -----
     :meth:`update` returns the primary point's :class:`LoomingEstimate`
     (its ``extras`` hold ``fixation_xy``, ``segment``, ``window_quad``,
-    ``tracking``, ``warning``); :meth:`update_frame` returns the whole
+    ``tracking``, ``warning``, ``gyro_rad_s``: the frame's gyro reading or None,
+    and with a reading ``angular_velocity_rad_s``: the virtual camera's rate
+    its method was given); :meth:`update_frame` returns the whole
     :class:`VideoFrameResult`.  While a point is lost its estimate is
     invalid with the reason; after re-acquisition or re-fixation its method
     restarts (it needs a second frame again).
@@ -263,7 +442,8 @@ class VideoLoomingEstimator:
                                         forward_backward=False)
             self.map_settings = replace(self.settings, window_px=mw, crop_px=default_crop_px(mw), tracker=mt)
         # throw-away instances check the method spec and options now, not at the first frame
-        FixatedPoint(0, self.settings, cam.principal_point)
+        #: whether the method reads a gyro (its update takes angular_velocity_rad_s); the others ignore it
+        self.uses_gyro = FixatedPoint(0, self.settings, cam.principal_point).estimator.uses_gyro
         if self.map_settings is not self.settings:
             FixatedPoint(1, self.map_settings, cam.principal_point)
         self.method_name = name
@@ -300,44 +480,58 @@ class VideoLoomingEstimator:
         return Region(cam.principal_point, (0.25 * cam.width, 0.25 * cam.height))
 
     # -- one frame -------------------------------------------------------------
-    def update(self, frame: np.ndarray, t_s: float, slant_rate_rad_s: float | None = None) -> LoomingEstimate:
-        """Track, rotate, measure one frame taken at ``t_s`` seconds (strictly increasing); the primary point's estimate."""
-        return self.update_frame(frame, t_s, slant_rate_rad_s).primary
+    def update(self, frame: np.ndarray, t_s: float, slant_rate_rad_s: float | None = None,
+               angular_velocity_rad_s: tuple[float, float, float] | None = None) -> LoomingEstimate:
+        """Track, rotate, measure one frame taken at ``t_s`` seconds (strictly increasing); the primary point's estimate.
 
-    def update_frame(self, frame: np.ndarray, t_s: float, slant_rate_rad_s: float | None = None) -> VideoFrameResult:
-        """Track, rotate and measure every point in one frame."""
+        ``angular_velocity_rad_s``: the camera's angular velocity at this frame (a gyro's reading: camera
+        frame, x right, y down, z along the optical axis, rad/s; None without one); each point's method
+        gets its virtual camera's (module docstring)."""
+        return self.update_frame(frame, t_s, slant_rate_rad_s, angular_velocity_rad_s).primary
+
+    def update_frame(self, frame: np.ndarray, t_s: float, slant_rate_rad_s: float | None = None,
+                     angular_velocity_rad_s: tuple[float, float, float] | None = None) -> VideoFrameResult:
+        """Track, rotate and measure every point in one frame (``angular_velocity_rad_s`` as in :meth:`update`)."""
         t_s = check_time(t_s, self._last_t)
+        gyro = check_optional_angular_velocity("angular_velocity_rad_s", angular_velocity_rad_s, MAX_GYRO_RAD_S)
         ctx = FrameContext(frame, self.camera.shape, self.tracker_config)
         self._last_t = t_s
         if np.issubdtype(ctx.image.dtype, np.floating) and not np.isfinite(ctx.image).all():
-            return self._skip_frame(t_s, NON_FINITE_FRAME)
-        primary = self._update_primary(ctx, t_s, slant_rate_rad_s)
+            return self._skip_frame(t_s, NON_FINITE_FRAME, gyro)
+        primary = self._update_primary(ctx, t_s, slant_rate_rad_s, gyro)
         if not self._map_started and (self.n_points or self.grid):
             self._start_map(ctx)
-        points = tuple(self._update_map_point(i, ctx, t_s, slant_rate_rad_s) for i in range(len(self._map)))
+        points = tuple(self._update_map_point(i, ctx, t_s, slant_rate_rad_s, gyro) for i in range(len(self._map)))
         warnings: list[TtcWarning] = []
-        primary = self._alarm(primary, warnings)
-        points = tuple(self._alarm(p, warnings) for p in points)
+        primary = self._alarm(primary, warnings, gyro)
+        points = tuple(self._alarm(p, warnings, gyro) for p in points)
         res = VideoFrameResult(primary, points, tuple(warnings))
         self.last_result = res
         return res
 
-    def _skip_frame(self, t_s: float, reason: str) -> VideoFrameResult:
+    def _skip_frame(self, t_s: float, reason: str, gyro: tuple[float, float, float] | None = None) -> VideoFrameResult:
         """Every point invalid with ``reason`` in a frame that cannot be measured; no tracker or method sees it
-        (an alarm's run of valid frames is broken by it)."""
+        (an alarm's run of valid frames is broken by it; the next gyro reading is not differenced across it)."""
         def skipped(p: FixatedPoint | None, pid: int) -> LoomingEstimate:
             if p is None:
                 return LoomingEstimate.invalid(t_s, reason, self.method_name, extras={"point_id": pid, "segment": 0})
+            p.forget_rotation()
             return p._invalid(t_s, reason, None, p.xy)
 
+        if self._probe is not None:
+            for c in self._probe.candidates:
+                c.forget_rotation()
         warnings: list[TtcWarning] = []
-        primary = self._alarm(skipped(self._primary, 0), warnings)
-        points = tuple(self._alarm(skipped(p, i + 1), warnings) for i, (p, _) in enumerate(self._map))
+        primary = self._alarm(skipped(self._primary, 0), warnings, gyro)
+        points = tuple(self._alarm(skipped(p, i + 1), warnings, gyro) for i, (p, _) in enumerate(self._map))
         res = VideoFrameResult(primary, points, ())
         self.last_result = res
         return res
 
-    def _alarm(self, est: LoomingEstimate, warnings: list[TtcWarning]) -> LoomingEstimate:
+    def _alarm(self, est: LoomingEstimate, warnings: list[TtcWarning], gyro: tuple[float, float, float] | None = None) -> LoomingEstimate:
+        """The estimate with its alarm's state (``extras["warning"]``) and the gyro reading of the frame
+        (``extras["gyro_rad_s"]``: the source camera's, None without one); a warning that began appended."""
+        est = replace(est, extras={**est.extras, "gyro_rad_s": None if gyro is None else list(gyro)})
         if self.warn_ttc_s is None:
             return replace(est, extras={**est.extras, "warning": False})
         pid = int(est.extras.get("point_id", 0))
@@ -349,7 +543,8 @@ class VideoLoomingEstimator:
         active, fired = alarm.update(est)
         if fired:
             xy = est.extras.get("fixation_xy")
-            warnings.append(TtcWarning(pid, est.t_s, est.ttc_s, est.looming_per_s, tuple(xy) if xy is not None else None))
+            warnings.append(TtcWarning(pid, est.t_s, est.ttc_s, est.looming_per_s, tuple(xy) if xy is not None else None,
+                                       est.looming_std_per_s, ttc_upper_s(est)))
         return replace(est, extras={**est.extras, "warning": bool(active)})
 
     # -- the primary point -----------------------------------------------------
@@ -389,7 +584,7 @@ class VideoLoomingEstimator:
         return LoomingEstimate.invalid(t_s, reason, self.method_name,
                                        extras={"point_id": 0, "segment": self._primary_segment, "fixation_xy": None, "window_quad": None})
 
-    def _update_primary(self, ctx: FrameContext, t_s: float, rate: float | None) -> LoomingEstimate:
+    def _update_primary(self, ctx: FrameContext, t_s: float, rate: float | None, gyro: tuple[float, float, float] | None = None) -> LoomingEstimate:
         why = self._waiting
         if self._primary is None and self._probe is None:
             if self._fixation_spec != _FIXATION_AUTO and not self._started:
@@ -398,7 +593,7 @@ class VideoLoomingEstimator:
                 return self._no_point(t_s, why)
             self._started = True
         if self._primary is not None:
-            est = self._primary.update(ctx, t_s, rate)
+            est = self._primary.update(ctx, t_s, rate, gyro)
             if self._primary.needs_new_point is None or not self.refixate:
                 self._waiting = ""
                 self.last_virtual_frame = self._primary.last_view
@@ -411,7 +606,7 @@ class VideoLoomingEstimator:
         self._waiting = ""
         probe = self._probe
         assert probe is not None
-        ests = [c.update(ctx, t_s, rate) for c in probe.candidates]
+        ests = [c.update(ctx, t_s, rate, gyro) for c in probe.candidates]
         for k, e in enumerate(ests):
             if e.valid:
                 probe.looming[k].append(float(e.looming_per_s))
@@ -480,7 +675,8 @@ class VideoLoomingEstimator:
         self._map = [(None if xy is None else self._new_point(i + 1, xy, 0), reg) for i, (xy, reg) in enumerate(self._map_regions(ctx))]
         self._map_started = bool(self._map)  # spread points in a blank frame: none yet, try again in the next
 
-    def _update_map_point(self, i: int, ctx: FrameContext, t_s: float, rate: float | None) -> LoomingEstimate:
+    def _update_map_point(self, i: int, ctx: FrameContext, t_s: float, rate: float | None,
+                          gyro: tuple[float, float, float] | None = None) -> LoomingEstimate:
         p, reg = self._map[i]
         pid = i + 1
         if p is None:  # nothing measurable in its region yet
@@ -490,12 +686,12 @@ class VideoLoomingEstimator:
                                                extras={"point_id": pid, "segment": 0, "fixation_xy": None, "window_quad": None, "cell": reg.cell})
             p = self._new_point(pid, best[0], 0)
             self._map[i] = (p, reg)
-        est = p.update(ctx, t_s, rate)
+        est = p.update(ctx, t_s, rate, gyro)
         why = p.needs_new_point
         if why is None and self.refixate and not reg.holds(p.xy, self.map_window_px):
             why = "left its grid cell"  # the cell's colour comes from a window on it
         if why is not None and self.refixate:
             best = choose_points(ctx, self.map_settings, reg, room_px=ROOM_FRAMES * p.speed_px)
             if best:
-                est = p.restart(best[0], ctx, t_s, rate, why=why)
+                est = p.restart(best[0], ctx, t_s, rate, why=why, angular_velocity_rad_s=gyro)
         return replace(est, extras={**est.extras, "cell": reg.cell})

@@ -17,7 +17,15 @@ The rule for "gone for good" (:meth:`FixatedPoint.update`):
 
 :func:`choose_points` is the rule for new points in a region (the most
 textured window that fits, :func:`fixation_candidates`); :class:`TtcAlarm`
-raises a warning when a point's time to contact stays below a threshold.
+raises a warning when a point's time to contact stays below a threshold
+with confidence (:func:`ttc_below`).
+
+A gyro's reading (the source camera's angular velocity) reaches each point's
+method as the angular velocity of *its* virtual camera, in that camera's
+frame (:func:`looming.video.virtual.virtual_angular_velocity`, from the
+point's virtual rotation in this frame and in its previous tracked frame;
+``R_v w`` at the first frame of a point or after a frame it was lost in);
+without virtual fixation the reading is passed as it is.
 """
 
 from __future__ import annotations
@@ -34,11 +42,13 @@ from ..core.results import LoomingEstimate
 from .calibration import CameraCalibration
 from .context import FrameContext
 from .tracking import FixationTracker, TrackerConfig, TrackStep, fixation_candidates
-from .virtual import VirtualFixation
+from .virtual import VirtualFixation, virtual_angular_velocity
 
-__all__ = ["PointSettings", "Region", "FixatedPoint", "TtcAlarm", "choose_points", "default_patch_px", "default_window_px", "largest_window_px", "WINDOW_LEAVES"]
+__all__ = ["PointSettings", "Region", "FixatedPoint", "TtcAlarm", "ttc_below", "ttc_upper_s", "choose_points", "default_patch_px", "default_window_px", "largest_window_px", "WINDOW_LEAVES"]
 
 WINDOW_LEAVES = "the virtually fixated window leaves the image"
+#: a virtual camera's rate beyond this (rad/s, as :func:`looming.core.validate.check_optional_angular_velocity`) is not passed on
+MAX_RATE_RAD_S = 100.0
 #: tracker reasons that mean the point is out of view (re-fixate at once)
 _GONE = ("left the image", "at the image border", "outside the image")
 
@@ -208,14 +218,45 @@ def choose_points(
     return []
 
 
-class TtcAlarm:
-    """A warning when a time to contact stays below ``threshold_s`` for ``frames`` valid frames.
+def ttc_below(est: LoomingEstimate, threshold_s: float) -> bool:
+    """Whether a valid estimate's time to contact is below ``threshold_s`` *with confidence*.
 
-    Valid frames with ``0 < ttc_s < threshold_s`` count; a valid frame at or
-    above it (or receding) ends the run; invalid frames neither count nor end
-    it; :meth:`reset` (a new segment: another surface point) ends it too.
-    :meth:`update` returns ``(active, fired)``: whether the warning holds in
-    this frame, and whether it began in this frame.
+    Where the estimate states its standard error (``looming_std_per_s``
+    finite): when ``L - 2 sigma > 1 / threshold_s``, that is, when even the
+    upper end of the 2-sigma interval of the time to contact, ``1 / (L - 2
+    sigma)``, is below the threshold (a low time to contact read with a
+    large sigma does not count).  Where it states none (NaN): when ``0 <
+    ttc_s < threshold_s``, as before.
+    """
+    if not est.valid:
+        return False
+    sigma = est.looming_std_per_s
+    if isinstance(sigma, (float, int, np.floating)) and math.isfinite(sigma):
+        L = est.looming_per_s
+        return math.isfinite(L) and L - 2.0 * max(float(sigma), 0.0) > 1.0 / threshold_s
+    return 0.0 < est.ttc_s < threshold_s
+
+
+def ttc_upper_s(est: LoomingEstimate) -> float:
+    """The upper end of the 2-sigma interval of the time to contact, ``1 / (L - 2 sigma)`` (inf when
+    ``L - 2 sigma <= 0``; NaN when the estimate states no sigma or is invalid)."""
+    sigma = est.looming_std_per_s
+    if not est.valid or not math.isfinite(sigma):
+        return math.nan
+    low = est.looming_per_s - 2.0 * max(float(sigma), 0.0)
+    return 1.0 / low if low > 0 else math.inf
+
+
+class TtcAlarm:
+    """A warning when a time to contact stays below ``threshold_s`` (with confidence) for ``frames`` valid frames.
+
+    Valid frames below the threshold by :func:`ttc_below` count (with the
+    estimate's sigma: the upper end of its 2-sigma interval below the
+    threshold; without one: ``0 < ttc_s < threshold_s``); any other valid
+    frame ends the run; invalid frames neither count nor end it; :meth:`reset`
+    (a new segment: another surface point) ends it too.  :meth:`update`
+    returns ``(active, fired)``: whether the warning holds in this frame, and
+    whether it began in this frame.
     """
 
     def __init__(self, threshold_s: float, frames: int = 3) -> None:
@@ -228,7 +269,7 @@ class TtcAlarm:
     def update(self, est: LoomingEstimate) -> tuple[bool, bool]:
         if not est.valid:
             return self._active, False
-        if 0.0 < est.ttc_s < self.threshold_s:
+        if ttc_below(est, self.threshold_s):
             self._run += 1
         else:
             self.reset()
@@ -256,7 +297,9 @@ class FixatedPoint:
     Each estimate's ``extras`` holds ``point_id``, ``segment``,
     ``fixation_xy`` (source pixels, None while lost), ``window_quad`` (the
     measuring window's outline in the source frame, (N, 2), None while
-    lost) and ``tracking`` (the :class:`TrackStep` as a dict).
+    lost) and ``tracking`` (the :class:`TrackStep` as a dict); with a gyro
+    reading, ``angular_velocity_rad_s``: the rate passed to the method (the
+    virtual camera's, in its frame; None when it was out of bounds).
     """
 
     def __init__(self, point_id: int, settings: PointSettings, start_xy: tuple[float, float], segment: int = 0) -> None:
@@ -289,21 +332,40 @@ class FixatedPoint:
     def _start(self, xy: tuple[float, float]) -> None:
         self._speed_px = 0.0
         self._last_xy: tuple[float, float] | None = None
+        self.forget_rotation()
         self.tracker = FixationTracker(xy, self.settings.tracker)
         self.segment += 1
         self._method_live = False
         self.needs_new_point = None
         self.estimator.reset()
 
+    def forget_rotation(self) -> None:
+        """Forget the last frame's virtual rotation (the next gyro reading is rotated, not differenced)."""
+        self._prev_R: np.ndarray | None = None
+        self._prev_t: float | None = None
+
+    def _method_rate(self, R_v: np.ndarray | None, t_s: float, w: tuple[float, float, float] | None) -> tuple[float, float, float] | None:
+        """The angular velocity the method gets: the virtual camera's (``R_v`` given) or the source camera's."""
+        prev_R, prev_t = self._prev_R, self._prev_t
+        self._prev_R, self._prev_t = R_v, t_s
+        if w is None or R_v is None:
+            return w
+        dt = None if prev_t is None else t_s - prev_t
+        wv = virtual_angular_velocity(prev_R if dt is not None and dt > 0 else None, R_v, w, dt)
+        if not np.all(np.isfinite(wv)) or float(np.max(np.abs(wv))) > MAX_RATE_RAD_S:
+            return None  # a point that jumped (not a rotation the camera made): no rate rather than a wrong one
+        return (float(wv[0]), float(wv[1]), float(wv[2]))
+
     def _restart_method(self) -> None:
         if self._method_live:
             self.estimator.reset()
             self._method_live = False
 
-    def restart(self, xy: tuple[float, float], ctx: FrameContext, t_s: float, slant_rate_rad_s: float | None = None, why: str = "") -> LoomingEstimate:
+    def restart(self, xy: tuple[float, float], ctx: FrameContext, t_s: float, slant_rate_rad_s: float | None = None, why: str = "",
+                angular_velocity_rad_s: tuple[float, float, float] | None = None) -> LoomingEstimate:
         """Start a new segment on the point ``xy`` of this frame, and measure this frame there."""
         self._start(xy)
-        est = self.update(ctx, t_s, slant_rate_rad_s)
+        est = self.update(ctx, t_s, slant_rate_rad_s, angular_velocity_rad_s)
         return replace(est, extras={**est.extras, "refixated": why}) if why else est
 
     def _invalid(self, t_s: float, reason: str, step: TrackStep | None, xy: Any = None, quad: Any = None) -> LoomingEstimate:
@@ -316,8 +378,12 @@ class FixatedPoint:
             "window_quad": quad, "tracking": step.to_dict() if step is not None else None,
         }
 
-    def update(self, ctx: FrameContext, t_s: float, slant_rate_rad_s: float | None = None) -> LoomingEstimate:
-        """Track, fixate and measure one frame; sets :attr:`needs_new_point` when the point is gone for good."""
+    def update(self, ctx: FrameContext, t_s: float, slant_rate_rad_s: float | None = None,
+               angular_velocity_rad_s: tuple[float, float, float] | None = None) -> LoomingEstimate:
+        """Track, fixate and measure one frame; sets :attr:`needs_new_point` when the point is gone for good.
+
+        ``angular_velocity_rad_s`` is the source camera's (a gyro's reading, checked by the caller);
+        the method gets its virtual camera's (module docstring)."""
         st = self.settings
         self.needs_new_point = None
         step = self.tracker.update(ctx.track_gray, ctx.features)
@@ -327,12 +393,14 @@ class FixatedPoint:
             self._last_xy = step.xy
         if not step.valid:
             self._restart_method()
+            self.forget_rotation()
             if st.refixate and (any(g in step.reason for g in _GONE) or self.tracker.lost_frames > st.reacquire_frames):
                 self.needs_new_point = step.reason
             return self._invalid(t_s, step.reason, step)
         n = st.window_px
         if st.virtual_fixation:
             vf = VirtualFixation(st.calibration, step.xy, st.crop_px)
+            rate = self._method_rate(vf.R, t_s, angular_velocity_rad_s)
             quad, inside = vf.outline_inside(n)
             if st.window_margin_px:
                 inside = vf.inside(n + 2 * st.window_margin_px)
@@ -343,13 +411,17 @@ class FixatedPoint:
                 return self._invalid(t_s, WINDOW_LEAVES, step, step.xy, quad)
             view = vf.render(ctx.gray_region)
             self.last_view = view
-            est = self.estimator.update(view, t_s, None, slant_rate_rad_s)
+            est = self.estimator.update(view, t_s, None, slant_rate_rad_s, angular_velocity_rad_s=rate)
         else:
             view, ideal = self._plain_view(ctx, step.xy)
             quad = self._plain_quad(ideal, n)
-            est = self.estimator.update(view, t_s, ideal, slant_rate_rad_s)
+            rate = self._method_rate(None, t_s, angular_velocity_rad_s)
+            est = self.estimator.update(view, t_s, ideal, slant_rate_rad_s, angular_velocity_rad_s=rate)
         self._method_live = True
-        return replace(est, extras={**est.extras, **self._extras(step, step.xy, quad)})
+        extras = {**est.extras, **self._extras(step, step.xy, quad)}
+        if angular_velocity_rad_s is not None:
+            extras["angular_velocity_rad_s"] = None if rate is None else list(rate)
+        return replace(est, extras=extras)
 
     # -- without virtual fixation: the window at the tracked point, distortion removed from the frame ---
     def _plain_view(self, ctx: FrameContext, xy: tuple[float, float]) -> tuple[np.ndarray, tuple[float, float]]:

@@ -2,10 +2,14 @@
 
 A record holds the primary point's result at the top level (``index``,
 ``t_s``, ``looming_per_s``, ``ttc_s``, ``slant_deg``, ``fixation_xy``,
-``valid``, ``reason``, as before, with ``segment`` and ``warning``) and,
-with a looming map, ``points``: one object per map point (``id``,
-``segment``, ``cell``, ``fixation_xy``, ``looming_per_s``, ``ttc_s``,
-``valid``, ``reason``, ``warning``).
+``valid``, ``reason``, as before, with ``segment`` and ``warning``;
+``looming_std_per_s``, the estimate's standard error, null when its method
+states none; ``gyro``, whether the frame had a gyro reading, and in the JSON
+``gyro_rad_s``, that reading) and, with a looming map, ``points``: one object
+per map point (``id``, ``segment``, ``cell``, ``fixation_xy``,
+``looming_per_s``, ``looming_std_per_s``, ``ttc_s``, ``valid``, ``reason``,
+``warning``).  ``warning`` is the alarm's state: the time to contact below
+the threshold with confidence (:func:`looming.video.points.ttc_below`).
 
 The summary (:func:`summarize_records`) says what a reader wants: over the
 valid frames in which the point approaches (time to contact at most
@@ -26,9 +30,10 @@ from ..core.results import LoomingEstimate, finite_or_none
 __all__ = ["CSV_FIELDS", "POINT_CSV_FIELDS", "APPROACH_TTC_S", "frame_record", "point_record", "csv_fields",
            "summarize_records", "summarize_series", "warning_events", "result_document"]
 
-CSV_FIELDS = ("index", "t_s", "looming_per_s", "ttc_s", "slant_deg", "fixation_x", "fixation_y", "valid", "reason", "segment", "warning")
+CSV_FIELDS = ("index", "t_s", "looming_per_s", "ttc_s", "slant_deg", "fixation_x", "fixation_y", "valid", "reason", "segment", "warning",
+              "looming_std_per_s", "gyro")
 #: columns of each map point ``k`` in the CSV, as ``p<k>_<field>``
-POINT_CSV_FIELDS = ("x", "y", "looming_per_s", "ttc_s", "valid", "segment", "warning")
+POINT_CSV_FIELDS = ("x", "y", "looming_per_s", "ttc_s", "valid", "segment", "warning", "looming_std_per_s")
 #: a frame counts as approaching when its time to contact is at most this (looming >= 1/60 per second)
 APPROACH_TTC_S = 60.0
 
@@ -40,6 +45,7 @@ def _xy(v: Any) -> list[float] | None:
 def _common(estimate: LoomingEstimate) -> dict[str, Any]:
     return {
         "looming_per_s": finite_or_none(estimate.looming_per_s) if estimate.valid else None,
+        "looming_std_per_s": finite_or_none(estimate.looming_std_per_s) if estimate.valid else None,
         "ttc_s": finite_or_none(estimate.ttc_s),
         "fixation_xy": _xy(estimate.extras.get("fixation_xy")),
         "valid": bool(estimate.valid),
@@ -61,6 +67,7 @@ def point_record(estimate: LoomingEstimate) -> dict[str, Any]:
 def frame_record(index: int, estimate: LoomingEstimate, points: Sequence[LoomingEstimate] | None = None) -> dict[str, Any]:
     """The JSON record of one frame (non-finite numbers become None); ``points`` adds the map's."""
     c = _common(estimate)
+    gyro = estimate.extras.get("gyro_rad_s")
     rec = {
         "index": int(index),
         "t_s": float(estimate.t_s),
@@ -72,6 +79,9 @@ def frame_record(index: int, estimate: LoomingEstimate, points: Sequence[Looming
         "reason": c["reason"],
         "segment": c["segment"],
         "warning": c["warning"],
+        "looming_std_per_s": c["looming_std_per_s"],
+        "gyro": gyro is not None,
+        "gyro_rad_s": None if gyro is None else [float(v) for v in gyro],
     }
     if points is not None:
         rec["points"] = [point_record(p) for p in points]
@@ -93,14 +103,16 @@ def _streams(records: list[dict[str, Any]]) -> dict[int, list[tuple[dict[str, An
 
 
 def warning_events(records: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Every warning, where it began: ``{"point", "index", "t_s", "ttc_s", "fixation_xy"}`` (point 0 is the primary)."""
+    """Every warning, where it began: ``{"point", "index", "t_s", "ttc_s", "looming_std_per_s", "fixation_xy"}``
+    (point 0 is the primary; ``looming_std_per_s`` None when the method states no sigma)."""
     events = []
     for pid, stream in _streams(records).items():
         prev: tuple[bool, int] = (False, -1)
         for frame, p in stream:
             on = bool(p.get("warning"))
             if on and not (prev[0] and prev[1] == p.get("segment")):
-                events.append({"point": pid, "index": frame["index"], "t_s": frame["t_s"], "ttc_s": p["ttc_s"], "fixation_xy": p["fixation_xy"]})
+                events.append({"point": pid, "index": frame["index"], "t_s": frame["t_s"], "ttc_s": p["ttc_s"],
+                               "looming_std_per_s": p.get("looming_std_per_s"), "fixation_xy": p["fixation_xy"]})
             prev = (on, p.get("segment"))
     return sorted(events, key=lambda e: (e["index"], e["point"]))
 

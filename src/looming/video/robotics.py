@@ -15,6 +15,10 @@ skipped and counted.  The calibration comes from the matching ``camera_info``
 topic (the image topic's namespace, else the only one in the file, or the one
 named), its first message: ``K``, ``D`` (``plumb_bob``, ``rational_polynomial``)
 and the image size, as a :class:`~looming.video.calibration.CameraCalibration`.
+An IMU topic (``sensor_msgs/Imu``) named beside it is read by a second reader
+of the same file, forward only as far as the frames go; its
+``angular_velocity``, rotated into the camera frame by a fixed rotation, is
+interpolated to each frame's stamp (:meth:`RoboticsSource.angular_velocity_at`).
 
 Writing (:class:`McapResultSink`): a :class:`~looming.video.writers.RecordSink`
 that writes, per frame and at the input frame's stamp, ``/looming/points``
@@ -32,6 +36,7 @@ only inside the functions here.
 from __future__ import annotations
 
 import base64
+import bisect
 import itertools
 import json
 import math
@@ -49,7 +54,8 @@ from .calibration import CameraCalibration
 from .sources import Frame, _to_rgb, quiet_opencv
 
 __all__ = ["ROBOTICS_SUFFIXES", "TopicInfo", "RoboticsSource", "McapResultSink", "TeeOverlay", "is_robotics_path",
-           "open_robotics", "check_output_path", "list_topics", "format_topics", "calibration_from_camera_info", "decode_image"]
+           "open_robotics", "check_output_path", "list_topics", "format_topics", "calibration_from_camera_info", "decode_image",
+           "imu_to_camera_rotation"]
 
 ROBOTICS_SUFFIXES = (".bag", ".mcap", ".db3")
 EXTRA_HINT = "pip install 'looming[robotics]'"
@@ -62,6 +68,7 @@ _KINDS = {
     "foxglove.RawImage": "image",
     "foxglove.CompressedImage": "compressed",
     "foxglove.CameraCalibration": "camera_info",
+    "sensor_msgs/Imu": "imu",
 }
 
 #: raw image encoding -> (dtype, channels, conversion to RGB(A) or None)
@@ -253,6 +260,11 @@ def _ros_fields(msg: Any) -> dict[str, Any]:
     for name in ("encoding", "width", "height", "step", "is_bigendian", "data", "format", "distortion_model", "k", "d", "K", "D"):
         if hasattr(msg, name):
             out[name.lower()] = getattr(msg, name)
+    av = getattr(msg, "angular_velocity", None)  # sensor_msgs/Imu
+    if av is not None:
+        out["angular_velocity"] = (float(av.x), float(av.y), float(av.z))
+        cov = getattr(msg, "angular_velocity_covariance", None)
+        out["angular_velocity_covariance"] = None if cov is None else np.asarray(cov, dtype=np.float64).ravel()
     return out
 
 
@@ -397,6 +409,110 @@ def _pick_topics(topics: list[TopicInfo], path: Path, topic: str | None, info_to
     return img, None
 
 
+def _pick_imu_topic(topics: list[TopicInfo], path: Path, imu_topic: str) -> TopicInfo:
+    by_name = {t.name: t for t in topics}
+    imus = sorted(t.name for t in topics if t.kind == "imu")
+    have = f"IMU topics: {', '.join(imus) or 'none'}; its topics: {', '.join(f'{t.name} ({t.msgtype})' for t in sorted(topics, key=lambda t: t.name)) or 'none'}"
+    if imu_topic not in by_name:
+        raise LoomingError(f"no topic {imu_topic} in {path}; {have}")
+    if by_name[imu_topic].kind != "imu":
+        raise LoomingError(f"topic {imu_topic} is {by_name[imu_topic].msgtype}, not sensor_msgs/Imu; {have}")
+    return by_name[imu_topic]
+
+
+def imu_to_camera_rotation(values: Any) -> np.ndarray:
+    """The fixed rotation from the IMU's frame to the camera's (x right, y down, z forward), from 9 numbers
+    row-major: ``w_cam = R w_imu``.  Within 1e-3 of a rotation (orthonormal, determinant +1; typed
+    decimals such as 0.7071) it is made exactly one; otherwise a LoomingError."""
+    try:
+        R = np.asarray(values, dtype=np.float64).reshape(3, 3)
+    except (TypeError, ValueError):
+        raise LoomingError(f"the IMU-to-camera rotation must be 9 numbers (row-major 3 x 3), got {values!r}") from None
+    if not np.all(np.isfinite(R)):
+        raise LoomingError("the IMU-to-camera rotation must be finite")
+    err = float(np.abs(R @ R.T - np.eye(3)).max())
+    if err > 1e-3 or np.linalg.det(R) <= 0:
+        raise LoomingError(f"the IMU-to-camera matrix is not a rotation (R R^T deviates from I by {err:.3g}, determinant "
+                           f"{np.linalg.det(R):.3g}; it must be orthonormal with determinant +1)")
+    u, _, vt = np.linalg.svd(R)
+    return u @ vt
+
+
+#: an IMU reading beyond this (rad/s, any axis) is dropped (no camera turns so fast)
+MAX_IMU_RAD_S = 100.0
+
+
+class _ImuStream:
+    """The angular velocities of one ``sensor_msgs/Imu`` topic, read forward only as far as asked, through a
+    reader of its own (the image topic's reader is not disturbed), rotated into the camera frame.
+
+    :meth:`at_ns` interpolates linearly between the readings around a stamp (asked in increasing
+    order, as the frames come); None outside their span.  A reading whose stamp is not after the
+    previous one's, one without angular velocity (covariance[0] = -1), non-finite or beyond
+    :data:`MAX_IMU_RAD_S` is dropped and counted (:attr:`dropped`).
+    """
+
+    def __init__(self, path: Path, topic: str, use_stamps: bool, rotation: np.ndarray) -> None:
+        self.topic, self._R = topic, np.asarray(rotation, dtype=np.float64)
+        self._backend: Any = _open_backend(path)
+        self._gen: Any = self._backend.messages(topic)
+        self._buf: list[tuple[int, np.ndarray]] = []
+        self._done = False
+        self.readings = self.dropped = 0
+        self.first_ns: int | None = None
+        first = next(self._gen, None)
+        if first is None:
+            self.close()
+            raise LoomingError(f"IMU topic {topic} in {path} holds no messages")
+        self.clock = "header stamp" if use_stamps and int(first[1].get("stamp_ns", 0)) > 0 else "log time"
+        self._take(*first)
+
+    def _take(self, log_ns: int, fields: dict[str, Any]) -> None:
+        t = int(fields.get("stamp_ns", 0)) if self.clock == "header stamp" else int(log_ns)
+        w = fields.get("angular_velocity")
+        cov = fields.get("angular_velocity_covariance")
+        if (w is None or (cov is not None and cov.size and cov[0] == -1.0) or not all(math.isfinite(v) for v in w)
+                or max(abs(v) for v in w) > MAX_IMU_RAD_S or (self._buf and t <= self._buf[-1][0])):
+            self.dropped += 1
+            return
+        self._buf.append((t, self._R @ np.asarray(w, dtype=np.float64)))
+        self.readings += 1
+        if self.first_ns is None:
+            self.first_ns = t
+
+    def _pull(self) -> None:
+        msg = next(self._gen, None) if self._gen is not None else None
+        if msg is None:
+            self._done = True
+            return
+        self._take(*msg)
+
+    def at_ns(self, t_ns: int) -> tuple[float, float, float] | None:
+        while not self._done and (not self._buf or self._buf[-1][0] < t_ns):
+            self._pull()
+        buf = self._buf
+        if not buf or t_ns < buf[0][0] or t_ns > buf[-1][0]:
+            return None
+        i = bisect.bisect_right(buf, t_ns, key=lambda b: b[0]) - 1
+        t0, w0 = buf[i]
+        if t0 == t_ns or i + 1 >= len(buf):
+            w = w0
+        else:
+            t1, w1 = buf[i + 1]
+            a = (t_ns - t0) / (t1 - t0)
+            w = (1.0 - a) * w0 + a * w1
+        del buf[:i]  # the frames come in order: what lies before this bracket is not asked for again
+        return (float(w[0]), float(w[1]), float(w[2]))
+
+    def close(self) -> None:
+        gen, self._gen = self._gen, None
+        if gen is not None:
+            gen.close()
+        if self._backend is not None:
+            self._backend.close()
+            self._backend = None
+
+
 class RoboticsSource:
     """The frames of one image topic of a bag or MCAP file, one message at a time, timed by their header stamps.
 
@@ -408,16 +524,45 @@ class RoboticsSource:
     that ``t_s = 0`` is), ``frame_id``, ``clock`` (``"header stamp"`` or
     ``"log time"``), ``skipped`` (frames dropped for a stamp not after the
     previous one) and :meth:`meta` for the JSON summary.
+
+    With ``imu_topic`` (a ``sensor_msgs/Imu`` topic of the same file) its
+    angular velocities, rotated into the camera frame by ``imu_to_camera``
+    (``w_cam = R w_imu``; the identity by default: an IMU whose axes are the
+    camera optical frame's, x right, y down, z forward), are read beside the
+    images (by a second reader, forward only as far as the frames go) and
+    :meth:`angular_velocity_at` gives the reading at a frame's stamp by
+    linear interpolation (None outside the IMU's span).  The IMU is timed by
+    its header stamps when the images are (else by log time).
     """
 
-    def __init__(self, path: str | os.PathLike, topic: str | None = None, camera_info_topic: str | None = None) -> None:
+    def __init__(self, path: str | os.PathLike, topic: str | None = None, camera_info_topic: str | None = None,
+                 imu_topic: str | None = None, imu_to_camera: Any = None) -> None:
         self.path = Path(path)
+        self._imu: _ImuStream | None = None
         self._backend = _open_backend(self.path)
         try:
             self._open(topic, camera_info_topic)
+            if imu_topic is not None:
+                R = np.eye(3) if imu_to_camera is None else imu_to_camera_rotation(imu_to_camera)
+                _pick_imu_topic(self._backend.topics(), self.path, imu_topic)
+                self._imu = _ImuStream(self.path, imu_topic, self.clock == "header stamp", R)
+            elif imu_to_camera is not None:
+                raise LoomingError("an IMU-to-camera rotation needs an IMU topic")
         except BaseException:
             self.close()
             raise
+
+    @property
+    def imu_topic(self) -> str | None:
+        return self._imu.topic if self._imu is not None else None
+
+    def angular_velocity_at(self, t_s: float) -> tuple[float, float, float] | None:
+        """The IMU's angular velocity in the camera frame (rad/s) at ``t_s`` seconds after the first frame's
+        stamp, interpolated; None without an IMU topic or outside its readings' span.  Ask in increasing
+        ``t_s`` (as the frames come)."""
+        if self._imu is None or not math.isfinite(t_s):
+            return None
+        return self._imu.at_ns(self.t0_ns + int(round(float(t_s) * 1e9)))
 
     def _open(self, topic: str | None, camera_info_topic: str | None) -> None:
         img, info = _pick_topics(self._backend.topics(), self.path, topic, camera_info_topic)
@@ -460,8 +605,12 @@ class RoboticsSource:
 
     def meta(self) -> dict[str, Any]:
         """What the JSON summary says of the input."""
-        return {"topic": self.topic, "camera_info_topic": self.camera_info_topic, "clock": self.clock,
-                "stamp_origin_ns": self.t0_ns, "skipped_frames": self.skipped}
+        out = {"topic": self.topic, "camera_info_topic": self.camera_info_topic, "clock": self.clock,
+               "stamp_origin_ns": self.t0_ns, "skipped_frames": self.skipped}
+        if self._imu is not None:
+            out["imu"] = {"topic": self._imu.topic, "clock": self._imu.clock, "readings_read": self._imu.readings,
+                          "readings_dropped": self._imu.dropped, "imu_to_camera": self._imu._R.round(9).tolist()}
+        return out
 
     def __iter__(self) -> Iterator[Frame]:
         if self._first is None:
@@ -487,6 +636,9 @@ class RoboticsSource:
         gen, self._gen = getattr(self, "_gen", None), None
         if gen is not None:
             gen.close()
+        imu, self._imu = getattr(self, "_imu", None), None
+        if imu is not None:
+            imu.close()
         if self._backend is not None:
             self._backend.close()
             self._backend = None
@@ -501,9 +653,10 @@ def check_output_path(out: str | os.PathLike, source: str | os.PathLike) -> Path
     return Path(out)
 
 
-def open_robotics(path: str | os.PathLike, topic: str | None = None, camera_info_topic: str | None = None) -> RoboticsSource:
-    """Open one image topic of a bag or MCAP file (the only one when ``topic`` is None)."""
-    return RoboticsSource(path, topic, camera_info_topic)
+def open_robotics(path: str | os.PathLike, topic: str | None = None, camera_info_topic: str | None = None,
+                  imu_topic: str | None = None, imu_to_camera: Any = None) -> RoboticsSource:
+    """Open one image topic of a bag or MCAP file (the only one when ``topic`` is None), and an IMU topic beside it."""
+    return RoboticsSource(path, topic, camera_info_topic, imu_topic, imu_to_camera)
 
 
 # ---------------------------------------------------------------------------------------------------------------------
@@ -517,12 +670,13 @@ _POINT = {
     "properties": {
         "id": {"type": "integer", "description": "0 the primary point, 1.. the looming map's"},
         "looming_per_s": {**_NUM, "description": "looming -(dR/dt)/R, 1/s (null when not valid)"},
+        "looming_std_per_s": {**_NUM, "description": "its standard error (1 sigma), 1/s (null when the method states none)"},
         "ttc_s": {**_NUM, "description": "time to contact, s (null when none)"},
         "valid": {"type": "boolean"},
         "reason": {"type": "string"},
         "x": _NUM, "y": _NUM,
         "segment": {"type": "integer"},
-        "warning": {"type": "boolean"},
+        "warning": {"type": "boolean", "description": "time to contact under --warn-ttc with confidence (L - 2 sigma > 1/T)"},
     },
 }
 POINTS_SCHEMA = {
@@ -536,6 +690,7 @@ POINTS_SCHEMA = {
         "t_s": {"type": "number", "description": "seconds since the first frame"},
         **{k: v for k, v in _POINT["properties"].items() if k != "id"},
         "slant_deg": _NUM,
+        "gyro": {"type": "boolean", "description": "whether the frame had a gyro reading"},
         "points": {"type": "array", "items": _POINT},
     },
 }
@@ -551,6 +706,7 @@ LOG_SCHEMA = {
         "file": {"type": "string"},
         "line": {"type": "integer", "minimum": 0},
         "point": {"type": "integer"}, "index": {"type": "integer"}, "t_s": {"type": "number"}, "ttc_s": _NUM, "x": _NUM, "y": _NUM,
+        "looming_std_per_s": _NUM, "ttc_upper_s": {**_NUM, "description": "upper end of the 2-sigma interval of the time to contact"},
     },
 }
 IMAGE_SCHEMA = {
@@ -578,8 +734,18 @@ def _xy(p: dict[str, Any]) -> tuple[float | None, float | None]:
 
 def _point(pid: int, p: dict[str, Any]) -> dict[str, Any]:
     x, y = _xy(p)
-    return {"id": pid, "looming_per_s": p["looming_per_s"], "ttc_s": p["ttc_s"], "valid": bool(p["valid"]), "reason": p["reason"],
-            "x": x, "y": y, "segment": int(p.get("segment", 0)), "warning": bool(p.get("warning", False))}
+    return {"id": pid, "looming_per_s": p["looming_per_s"], "looming_std_per_s": p.get("looming_std_per_s"), "ttc_s": p["ttc_s"],
+            "valid": bool(p["valid"]), "reason": p["reason"], "x": x, "y": y, "segment": int(p.get("segment", 0)),
+            "warning": bool(p.get("warning", False))}
+
+
+def _ttc_upper(p: dict[str, Any]) -> float | None:
+    """The upper end of the 2-sigma interval of a point record's time to contact (None without a sigma; inf as None too)."""
+    L, sd = p.get("looming_per_s"), p.get("looming_std_per_s")
+    if L is None or sd is None:
+        return None
+    low = L - 2.0 * sd
+    return 1.0 / low if low > 0 else None
 
 
 class McapResultSink:
@@ -628,15 +794,19 @@ class McapResultSink:
         primary = _point(0, rec)
         points = [primary] + [_point(int(p["id"]), p) for p in rec.get("points") or []]
         msg = {"timestamp": stamp, "frame_id": self.frame_id, "index": int(rec["index"]), "t_s": t_s,
-               **{k: v for k, v in primary.items() if k != "id"}, "slant_deg": rec.get("slant_deg"), "points": points}
+               **{k: v for k, v in primary.items() if k != "id"}, "slant_deg": rec.get("slant_deg"), "gyro": bool(rec.get("gyro", False)),
+               "points": points}
         self._add("points", msg)
         for p in points:  # a warning where it begins, as records.warning_events counts them
             prev = self._prev.get(p["id"], (False, -1))
             if p["warning"] and not (prev[0] and prev[1] == p["segment"]):
-                ttc = p["ttc_s"]
+                ttc, up = p["ttc_s"], _ttc_upper(p)
                 text = f"point {p['id']}: time to contact {ttc:.2f} s" if ttc is not None else f"point {p['id']}: warning"
+                if up is not None:
+                    text += f" (at most {up:.2f} s, 2 sigma)"
                 self._add("warnings", {"timestamp": stamp, "level": 3, "message": text, "name": "looming", "file": "", "line": 0,
-                                       "point": p["id"], "index": int(rec["index"]), "t_s": t_s, "ttc_s": ttc, "x": p["x"], "y": p["y"]})
+                                       "point": p["id"], "index": int(rec["index"]), "t_s": t_s, "ttc_s": ttc, "x": p["x"], "y": p["y"],
+                                       "looming_std_per_s": p["looming_std_per_s"], "ttc_upper_s": up})
             self._prev[p["id"]] = (p["warning"], p["segment"])
         self._frames += 1
         if self._frames % self._flush_every == 0:

@@ -17,6 +17,11 @@ it comes from, and removes lens distortion on the way when the camera has
 a calibration (:class:`looming.video.calibration.CameraCalibration`): the
 crop is the image of a pinhole camera of focal ``sqrt(fx fy)`` whose
 principal point is the crop's centre.
+
+A gyro's reading is the *source* camera's angular velocity; the method
+measures in the virtual camera, which turns with the source camera and,
+besides, by the change of ``R`` from frame to frame as the point moves.
+:func:`virtual_angular_velocity` gives the virtual camera's own rate.
 """
 
 from __future__ import annotations
@@ -28,9 +33,11 @@ import cv2
 import numpy as np
 
 from ..core.geometry import Camera, rotation_fixating
+from ..core.results import LoomingError
 from .calibration import CameraCalibration
 
-__all__ = ["virtual_fixation_homography", "virtual_fixation_frame", "virtual_window_inside", "VirtualFixation", "default_crop_px"]
+__all__ = ["virtual_fixation_homography", "virtual_fixation_frame", "virtual_window_inside", "VirtualFixation", "default_crop_px",
+           "rotation_from_rotvec", "rotvec_from_rotation", "camera_rotation_from_gyro", "virtual_angular_velocity"]
 
 
 def virtual_fixation_homography(camera: Camera, xy: tuple[float, float]) -> np.ndarray:
@@ -89,6 +96,98 @@ def virtual_window_inside(camera: Camera, H: np.ndarray, size_px: int) -> bool:
     return bool(np.all((x >= -0.5) & (x <= camera.width - 0.5) & (y >= -0.5) & (y <= camera.height - 0.5)))
 
 
+
+
+# -- the virtual camera's angular velocity (a gyro's reading carried into the virtual view) ---------------------------
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -v[2], v[1]], [v[2], 0.0, -v[0]], [-v[1], v[0], 0.0]])
+
+
+def rotation_from_rotvec(rotvec: np.ndarray | tuple[float, float, float]) -> np.ndarray:
+    """``exp([v]x)``: the rotation by ``|v|`` radians about ``v`` (Rodrigues; exact near zero too)."""
+    v = np.asarray(rotvec, dtype=np.float64).reshape(3)
+    theta = float(np.linalg.norm(v))
+    K = _skew(v)
+    if theta < 1e-6:  # the series: sin(t)/t and (1 - cos t)/t^2 to t^4
+        a, b = 1.0 - theta * theta / 6.0, 0.5 - theta * theta / 24.0
+    else:
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / (theta * theta)
+    return np.eye(3) + a * K + b * (K @ K)
+
+
+def rotvec_from_rotation(R: np.ndarray) -> np.ndarray:
+    """The log map, the inverse of :func:`rotation_from_rotvec`: ``v`` (``|v|`` in ``[0, pi]``) with ``exp([v]x) = R``."""
+    R = np.asarray(R, dtype=np.float64).reshape(3, 3)
+    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])  # 2 sin(theta) axis
+    s = 0.5 * float(np.linalg.norm(v))
+    c = 0.5 * (float(np.trace(R)) - 1.0)
+    theta = math.atan2(s, c)
+    if c > -0.99:
+        return v * (0.5 if s < 1e-300 else theta / (2.0 * s))
+    # near a half turn the axis comes from the symmetric part, (R + R^T)/2 - cos(theta) I = (1 - cos(theta)) a a^T
+    B = 0.5 * (R + R.T) - c * np.eye(3)
+    i = int(np.argmax(np.diag(B)))
+    a = B[:, i] / math.sqrt(max(B[i, i] * (1.0 - c), 1e-300))
+    if float(np.dot(a, v)) < 0.0:
+        a = -a
+    return theta * a
+
+
+def camera_rotation_from_gyro(w_cam: np.ndarray | tuple[float, float, float], dt_s: float) -> np.ndarray:
+    """The camera's rotation over ``dt_s`` at the constant angular velocity ``w_cam`` (its own frame, rad/s):
+    ``R_cam,k<-k-1 = exp(-[w dt]x)``, which maps vectors in the camera frame at ``t - dt`` to the frame at ``t``.
+
+    The convention: a gyro fixed to the camera reads the body rate ``w`` of its
+    orientation ``R_world_from_cam``, ``dR/dt = R [w]x``; so a positive ``w_y``
+    (x right, y down, z along the optical axis) turns the optical axis towards
+    +x (to the right) and a static scene moves left in the image.
+    """
+    return rotation_from_rotvec(-np.asarray(w_cam, dtype=np.float64).reshape(3) * float(dt_s))
+
+
+def virtual_angular_velocity(
+    R_v_prev: np.ndarray | None, R_v_now: np.ndarray, w_cam: np.ndarray | tuple[float, float, float], dt_s: float | None = None
+) -> np.ndarray:
+    r"""The angular velocity of the virtually fixating camera, in its own frame at this frame (rad/s).
+
+    The virtual camera at frame ``k`` is the source camera turned by ``R_v,k``
+    (source camera frame -> virtual camera frame, :attr:`VirtualFixation.R`),
+    which changes from frame to frame as the tracked point moves.  Over the
+    interval ``dt_s`` from the previous frame the source camera turns by
+    ``R_cam,k<-k-1 = exp(-[w dt]x)`` (:func:`camera_rotation_from_gyro`), so the
+    virtual camera turns by
+
+    .. math:: R_{rel} = R_{v,k} \, R_{cam,k \leftarrow k-1} \, R_{v,k-1}^T
+
+    and its rate is the one that turns it so in ``dt_s`` with the same
+    convention, ``-log(R_rel) / dt`` (:func:`rotvec_from_rotation`; the axis of
+    ``R_rel`` has the same coordinates in the virtual frames at ``k - 1`` and
+    ``k``).  With ``R_v_prev`` None (the first frame of a point) it is the
+    source rate rotated into the virtual frame, ``R_v,k w``; with ``R_v``
+    constant the two agree.
+
+    Parameters
+    ----------
+    R_v_prev : ndarray (3, 3) or None
+        The virtual rotation at the previous frame.
+    R_v_now : ndarray (3, 3)
+        The virtual rotation at this frame.
+    w_cam : (3,)
+        The source camera's angular velocity (a gyro's reading), rad/s, in its frame.
+    dt_s : float
+        Seconds since the previous frame (> 0; unused without ``R_v_prev``).
+    """
+    Rn = np.asarray(R_v_now, dtype=np.float64).reshape(3, 3)
+    w = np.asarray(w_cam, dtype=np.float64).reshape(3)
+    if R_v_prev is None:
+        return Rn @ w
+    if dt_s is None or not math.isfinite(float(dt_s)) or float(dt_s) <= 0.0:
+        raise LoomingError(f"dt_s must be a positive number of seconds, got {dt_s!r}")
+    dt = float(dt_s)
+    R_rel = Rn @ camera_rotation_from_gyro(w, dt) @ np.asarray(R_v_prev, dtype=np.float64).reshape(3, 3).T
+    return -rotvec_from_rotation(R_rel) / dt
 
 
 def default_crop_px(window_px: int) -> int:
