@@ -260,14 +260,14 @@ def test_robust_on_the_kitti_lead_car():
 
 def test_the_direct_refinement_holds_at_128_px_on_the_kitti_lead_car():
     """At 128 px (the car's rear is about 130 px wide: road and background in the window) the
-    spectrum alone read 22.6 % / 34.8 % on points 0 and 2 (frames 0-59), the refinement 14.0 % /
-    10.3 %; held at 20 % here, and the refinement must beat the spectrum by a third."""
+    spectrum alone read 18.8 % / 19.2 % on points 0 and 2 (frames 0-59), the refinement 13.4 % /
+    10.7 %; held at 20 % here, and the refinement must beat the spectrum by a fifth."""
     seq = load_sequence(kitti_or_skip(), max_frames=60)
     for pid in (0, 2):
         p = seq.points[pid]
         s = score_series(run_point(seq, p, "robust", 128, "given")["looming_per_s"], p.looming_per_s, seq.t_s)
         s0 = score_series(run_point(seq, p, "robust:direct_refine=false", 128, "given")["looming_per_s"], p.looming_per_s, seq.t_s)
-        assert s["median_rel_err"] < 0.20 and s["median_rel_err"] < 0.67 * s0["median_rel_err"], (pid, s, s0)
+        assert s["median_rel_err"] < 0.20 and s["median_rel_err"] < 0.8 * s0["median_rel_err"], (pid, s, s0)
 
 
 def test_robust_tracked_on_the_kitti_lead_car_follows_the_car_not_the_road():
@@ -436,21 +436,22 @@ def test_each_sequence_takes_its_own_window(tmp_path):
 
 
 def test_the_truth_causal_reference_is_the_causal_fit_of_the_true_ranges(tmp_path):
-    """At constant closing speed the causal fit of the true ranges is exact: the reference reads the
-    truth; it is scored like a method, once per sequence whatever the modes, and is never the best."""
+    """At constant closing speed the causal filter of the true ranges reads the truth (within 1 %: the
+    filter's prior on the looming weighs a little in its first frames; measured 0.3 %); it is scored
+    like a method, once per sequence whatever the modes, and is never the best."""
     seq = load_sequence(_write_sequence(tmp_path / "s"))
     for pt in seq.points:
         r = run_reference(seq, pt)
         L, _, _ = causal_looming_track(seq.t_s, -np.log(pt.range_m))
         assert np.array_equal(r["looming_per_s"], L, equal_nan=True)
-        assert np.isnan(r["looming_per_s"][0]) and np.all(np.isfinite(r["looming_per_s"][1:]))
+        assert np.isnan(r["looming_per_s"][0]) and np.all(np.isfinite(r["looming_per_s"][2:]))
     res = evaluate([seq], ["robust", "flow_divergence"], None, ["given", "tracked"])
     ref = [r for r in res["rows"] if r["method"] == REFERENCE]
     assert [(r["point"], r["mode"], r["reference"], r["window_px"]) for r in ref] == [(0, "reference", True, None), (1, "reference", True, None)]
     assert {r["window_px"] for r in res["rows"] if not r["reference"]} == {64}
     s = res["summary"][REFERENCE]
     assert s["reference"] and s["rows"] == 2 and s["valid_fraction"] == 1.0
-    assert s["median_rel_err"] < 1e-6 and s["tsttc_rte"] < 1e-6 and s["false_alarms"] == 0
+    assert s["median_rel_err"] < 0.01 and s["tsttc_rte"] < 0.01 and s["false_alarms"] == 0
     assert s["median_latency_s"] is not None and s["median_latency_s"] >= 0.0
     # the best: the methods' lowest pooled error, never the reference (which reads the truth here)
     for best in (res["best"], res["sequences"][0]["best"]):

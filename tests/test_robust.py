@@ -328,9 +328,11 @@ def test_options_and_config_errors():
     with pytest.raises(LoomingError, match="unknown option"):
         LoomingEstimator(CAM, 200, method="robust", treshold=3)
     with pytest.raises(LoomingError):
-        RobustConfig(history=0)
-    m = RobustMethod(CAM, 100, history=2)
-    assert m.config.history == 2 and m.name == "robust"
+        RobustConfig(max_keyframes=0)
+    with pytest.raises(LoomingError):
+        RobustConfig(keyframe_log_scale=0.0)
+    m = RobustMethod(CAM, 100, max_keyframes=3)
+    assert m.config.max_keyframes == 3 and m.name == "robust"
 
 
 def test_cli_experiment_approach_robust(capsys):

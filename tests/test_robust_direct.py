@@ -144,15 +144,19 @@ def test_off_axis_window_reads_the_range_not_the_depth():
     assert err_off > 2 * err_on, (err_off, err_on)
 
 
-def test_the_track_fit_runs_where_every_link_is_direct_and_the_pairs_elsewhere():
+def test_the_direct_refinement_is_used_where_it_agrees_and_each_frame_meets_several_keyframes():
     from looming.synthetic.scenes import ApproachScene
 
     sc = ApproachScene("gravel", window_px=64, end_mm=860.0, supersample=2)
     frames = list(sc.frames())
-    for options, expected in (({}, "track"), ({"direct_refine": False}, "pairs"), ({"fusion_source": "pairs"}, "pairs")):
+    for options, direct in (({}, True), ({"direct_refine": False}, False)):
         est = LoomingEstimator(sc.camera, 64, method="robust", **options)
-        fusion = [est.update(f.image, f.t_s, slant_rate_rad_s=0.0).extras.get("fusion") for f in frames]
-        assert fusion[0] is None and set(fusion[1:]) == {expected}, (options, fusion)
+        out = [est.update(f.image, f.t_s, slant_rate_rad_s=0.0) for f in frames]
+        assert out[0].extras.get("direct") is None and {e.extras["direct"] for e in out[1:]} == {direct}, options
+        # after the first renewals every frame is matched against several keyframes (up to max_keyframes)
+        matches = [e.extras["matches"] for e in out[1:]]
+        assert matches[0] == 1 and max(matches) >= 2 and max(matches) <= est.method.config.max_keyframes
+        assert all(e.valid and np.isfinite(e.looming_std_per_s) and e.latency_s >= 0 for e in out[1:])
 
 
 def test_a_large_template_keeps_the_pixels_with_the_most_information():
@@ -175,7 +179,7 @@ def test_direct_functions_refuse_non_finite_input():
         assert math.isnan(s) and math.isnan(corr), args
 
 
-def test_direct_refinement_and_track_are_used_below_direct_below_px_only():
+def test_direct_refinement_is_used_below_direct_below_px_only():
     cam = Camera(512, 512, 800.0)
     small = LoomingEstimator(cam, 64, method="robust").method
     large = LoomingEstimator(cam, 200, method="robust").method
@@ -183,8 +187,8 @@ def test_direct_refinement_and_track_are_used_below_direct_below_px_only():
     # every window but the 200 px default (on KITTI at 128 px the spectrum alone read 22.5 %, with it 11.9 %)
     assert all(LoomingEstimator(cam, w, method="robust").method._direct for w in (96, 128, 160, 199))
     assert LoomingEstimator(cam, 200, method="robust:direct_below_px=256").method._direct
-    with pytest.raises(LoomingError, match="fusion_source"):
-        RobustConfig(fusion_source="frames")
+    with pytest.raises(LoomingError, match="max_keyframes"):
+        RobustConfig(max_keyframes=0)
 
 
 @pytest.mark.parametrize("texture", ["gravel", "grass"])

@@ -20,10 +20,14 @@ looming back into the log magnification it implies
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .results import LoomingError
+
+if TYPE_CHECKING:
+    from .temporal import FilterConfig
 
 __all__ = ["SCHEMES", "looming_from_log_scale", "log_scale_from_looming", "looming_from_log_range_ratios", "fit_looming", "fit_looming_track", "causal_looming_track"]
 
@@ -313,41 +317,34 @@ def _fit_track_line(t: list[float], y: list[float], t_now_s: float, outlier_sigm
 
 
 def causal_looming_track(
-    t_s: np.ndarray | list[float], log_range: np.ndarray | list[float], frames: int = 4, recency: float = 0.6
+    t_s: np.ndarray | list[float], log_range: np.ndarray | list[float], sigma: float = 0.003, max_lag: int = 3,
+    config: "FilterConfig | None" = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The causal temporal fit of the robust method applied to a whole track of log ranges.
+    """The robust method's causal temporal filter applied to a whole track of log ranges.
 
-    ``log_range[k] = ln(R_0 / R(t_k))`` (any offset; NaN for a frame without one).
-    Each frame's looming is fitted, as the robust method does at that frame, to
-    the finite frames among the last ``frames`` up to it
-    (:func:`fit_looming_track`, constant speed, Huber-weighted, ``recency``).
-    Fed the *true* ranges of a labelled sequence, it gives the floor of that
-    fit on the sequence: the error that its lag and the truth's own jitter
-    cost, whatever the measurement.
+    ``log_range[k] = ln(R_0 / R(t_k))`` (any offset; NaN for a frame without
+    one).  Each frame is measured against the last ``max_lag`` frames with a
+    finite log range, each difference with standard deviation ``sigma`` (the
+    robust method's ``direct_noise``), through
+    :class:`looming.core.temporal.LoomingFilter` with ``config`` (its defaults
+    are the robust method's): the same model, lag and start-up as the method
+    has.  Fed the *true* ranges of a labelled sequence, it gives the floor of
+    that filter on the sequence: the error that its lag and the truth's own
+    jitter cost, whatever the measurement.
 
     Returns
     -------
     (looming_per_s, std_per_s, latency_s)
-        Arrays of the track's length; NaN where fewer than two finite frames
-        are in reach.  ``std_per_s`` is NaN (this fit states none);
-        ``latency_s`` is the centroid age of the fit's weights.
+        Arrays of the track's length; NaN where the filter's estimate is not yet supported.
     """
+    from .temporal import filter_track
+
     t = np.asarray(t_s, dtype=float).ravel()
     y = np.asarray(log_range, dtype=float).ravel()
     if t.shape != y.shape:
         raise LoomingError(f"t_s and log_range differ in length ({t.size} and {y.size})")
-    if frames < 2:
-        raise LoomingError(f"frames must be >= 2, got {frames!r}")
-    n = t.size
-    L, sd, lat = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
-    for k in range(n):
-        lo = max(0, k - frames + 1)
-        tt, yy = t[lo : k + 1], y[lo : k + 1]
-        ok = np.isfinite(tt) & np.isfinite(yy)
-        if ok.sum() < 2:
-            continue
-        Lk, _, w = fit_looming_track(tt[ok], yy[ok], float(t[k]), "constant_speed", recency=recency)
-        L[k] = Lk
-        if math.isfinite(Lk) and w.size and float(w.sum()) > 0:
-            lat[k] = float(w @ (t[k] - tt[ok])) / float(w.sum())
-    return L, sd, lat
+    if not (isinstance(max_lag, (int, np.integer)) and max_lag >= 1):
+        raise LoomingError(f"max_lag must be an integer >= 1, got {max_lag!r}")
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise LoomingError(f"sigma must be > 0, got {sigma!r}")
+    return filter_track(t, y, float(sigma), config, int(max_lag))

@@ -6,9 +6,12 @@ newest frame and one or more earlier reference frames (keyframes).  With
 difference ``ell = y(t_now) - y(t_ref)``, and the looming is the slope,
 ``L = dy/dt = -(dR/dt)/R``, exactly (no small-step approximation).
 
-:class:`LoomingFilter` is a Kalman filter on the state ``(y, L)`` whose
-looming follows a random walk (an integrated random walk for ``y``: the
-looming drifts by about ``process_noise * sqrt(T)`` over ``T`` seconds), with
+:class:`LoomingFilter` is an extended Kalman filter on the state ``(y, L)``
+whose mean moves at a constant closing speed (``R(t + dt) = R(t) - v dt``:
+``y' = y - ln(1 - L dt)`` and ``L' = L / (1 - L dt)``, so that a constant
+closing speed, whose looming rises as the range falls, is followed without
+lag) and whose looming also takes a random walk beyond it (a change of
+speed: it drifts by about ``q sqrt(T)`` over ``T`` seconds), with
 *stochastic cloning* for the references: when a frame becomes a keyframe its
 ``y`` is appended to the state as a copy (a clone, fully correlated with the
 current ``y``), and a later measurement against it is the linear observation
@@ -18,13 +21,19 @@ current ``y``), and a later measurement against it is the linear observation
   frame (against several keyframes) are fused with their correlations, and the
   renewal of a keyframe leaves no step in the estimate: a new keyframe is a
   copy of the filter's own estimate, not a new measurement;
-* the estimate comes with its standard error (``sqrt`` of the filter's
-  variance of ``L``), which is calibrated when ``process_noise`` and the
-  measurements' sigmas are right;
-* its latency is computed, not guessed: the filter is run, with the same
-  gains, on a shadow input whose looming rises at 1/s per second; the shadow
-  estimate's shortfall (in s) is how far behind a changing looming the
-  estimate is, ``latency_s``;
+* two models run side by side (an interacting multiple model filter, Blom and
+  Bar-Shalom 1988): a *steady* one whose speed hardly changes
+  (``steady_process_noise``) and a *manoeuvring* one (``process_noise``), each
+  weighted by how well it predicted the measurements, switching at
+  ``switch_rate_per_s``: smooth where the speed is steady (a vehicle cruising,
+  the paper's approach), quick where it is not (a hand-held camera);
+* the estimate comes with its standard error (the mixture's variance of
+  ``L``), calibrated when the models and the measurements' sigmas are right;
+* its latency is computed, not guessed: each model's linearised error
+  dynamics are run, with the same gains, on a shadow input whose looming
+  rises (beyond the constant-speed model) at 1/s per second; the shadow
+  estimate's shortfall (in s) is how far behind a change of speed the
+  estimate is, ``latency_s`` (the models' weighted mean);
 * outliers are weighted down (Huber on the normalised innovation) and rejected
   beyond ``reject_sigma``.
 
@@ -34,6 +43,14 @@ estimate is *supported* once the filter's standard error of ``L`` is below
 ``max_valid_std_per_s`` and at least ``min_measurements`` measurements are in:
 before that a method should report no estimate rather than a number the data
 do not yet hold.
+
+References
+----------
+H. A. P. Blom and Y. Bar-Shalom, "The interacting multiple model algorithm
+for systems with Markovian switching coefficients", IEEE Trans. Automatic
+Control 33(8), 1988.  S. I. Roumeliotis and J. W. Burdick, "Stochastic
+cloning: a generalized framework for processing relative state
+measurements", ICRA 2002.
 """
 
 from __future__ import annotations
@@ -56,9 +73,13 @@ class FilterConfig:
     Attributes
     ----------
     process_noise : float
-        ``q`` in 1/s^1.5: the looming's random-walk rate (its variance grows by
-        ``q^2 dt`` per interval).  Larger follows a changing looming sooner and
-        is noisier; smaller is smoother and later.
+        ``q`` of the manoeuvring model, in 1/s^1.5: the looming's random-walk
+        rate beyond constant closing speed (its variance grows by ``q^2 dt``).
+    steady_process_noise : float
+        ``q`` of the steady model (a speed that hardly changes); 0 runs the
+        manoeuvring model alone.
+    switch_rate_per_s : float
+        How often the motion switches between steady and manoeuvring (per s).
     initial_looming_std : float
         Prior standard deviation of the looming at the start of a run (1/s).
     huber_sigma : float
@@ -74,17 +95,20 @@ class FilterConfig:
         At most this many references are kept; adding one more drops the oldest.
     """
 
-    process_noise: float = 0.15
+    process_noise: float = 0.05
+    steady_process_noise: float = 0.001
+    switch_rate_per_s: float = 0.2
     initial_looming_std: float = 1.0
     huber_sigma: float = 2.5
     reject_sigma: float = 8.0
     max_valid_std_per_s: float = 0.1
-    min_measurements: int = 2
+    min_measurements: int = 1
     max_clones: int = 4
 
     def __post_init__(self) -> None:
         check_ranges(self, {
-            "process_noise": (0.0, 100.0), "initial_looming_std": (1e-6, 1e3), "huber_sigma": (0.1, 1e3),
+            "process_noise": (0.0, 100.0), "steady_process_noise": (0.0, 100.0), "switch_rate_per_s": (0.0, 1e3),
+            "initial_looming_std": (1e-6, 1e3), "huber_sigma": (0.1, 1e3),
             "reject_sigma": (0.1, 1e6), "max_valid_std_per_s": (0.0, 1e6), "min_measurements": (1, 1000), "max_clones": (1, 32),
         })
         if not self.reject_sigma >= self.huber_sigma:
@@ -93,8 +117,84 @@ class FilterConfig:
             raise LoomingError(f"process_noise must be > 0, got {self.process_noise!r}")
 
 
+class _Model:
+    """One extended Kalman filter of ``(y, L, clones...)`` with its own process noise, and its shadow."""
+
+    def __init__(self, q: float, s0: float) -> None:
+        self.q = q
+        self.x = np.zeros(2)
+        self.P = np.diag([0.0, s0 * s0])
+        self.xr = np.zeros(2)  # the shadow (ramp) estimate, for the latency
+        self.loglik = 0.0  # of this frame's measurements
+
+    def predict(self, dt: float) -> tuple[float, float]:
+        """Advance by ``dt``; returns the linearised ``(F_yL, F_LL)`` it used."""
+        x, P = self.x, self.P
+        # constant closing speed: y' = y - ln(1 - L dt), L' = L / (1 - L dt) (a time to contact below
+        # 1.1 frames is held there: beyond it the model has no meaning)
+        g = 1.0 - min(float(x[1]) * dt, 0.9)
+        fyl, fll = dt / g, 1.0 / (g * g)
+        x[0] -= math.log(g)
+        x[1] /= g
+        # the linearised dynamics F = [[1, fyl], [0, fll]] on (y, L); clones unchanged
+        xr = self.xr
+        xr[0] += fyl * xr[1]
+        xr[1] *= fll
+        P[0, :] += fyl * P[1, :]
+        P[1, :] *= fll
+        P[:, 0] += fyl * P[:, 1]
+        P[:, 1] *= fll
+        q2 = self.q * self.q
+        P[0, 0] += q2 * dt ** 3 / 3.0
+        P[0, 1] += q2 * dt ** 2 / 2.0
+        P[1, 0] += q2 * dt ** 2 / 2.0
+        P[1, 1] += q2 * dt
+        self.loglik = 0.0
+        return fyl, fll
+
+    def clone(self) -> None:
+        n = self.x.size
+        P = np.zeros((n + 1, n + 1))
+        P[:n, :n] = self.P
+        P[n, :n] = self.P[0, :]
+        P[:n, n] = self.P[:, 0]
+        P[n, n] = self.P[0, 0]
+        self.x, self.P = np.append(self.x, self.x[0]), P
+        self.xr = np.append(self.xr, self.xr[0])
+
+    def drop(self, j: int) -> None:
+        i = 2 + j
+        keep = np.r_[0:i, i + 1 : self.x.size]
+        self.x, self.xr = self.x[keep], self.xr[keep]
+        self.P = self.P[np.ix_(keep, keep)]
+
+    def measure(self, j: int, ell: float, r: float, huber: float, reject: float, zr: float) -> tuple[float, bool]:
+        """Update with ``ell = y - y_clone_j`` of variance ``r`` (and the shadow with its true
+        difference ``zr``): (normalised innovation, used)."""
+        i = 2 + j
+        x, P = self.x, self.P
+        nu = float(ell - (x[0] - x[i]))
+        ph = P[:, 0] - P[:, i]  # P H^T
+        hph = float(ph[0] - ph[i])
+        s = hph + r
+        z = abs(nu) / math.sqrt(s)
+        if z > reject:
+            return z, False
+        if z > huber:
+            # Huber: weight huber / z, i.e. the measurement's variance inflated until its innovation sits at the threshold's weight
+            r = s * z / huber - hph
+            s = hph + r
+        self.loglik += -0.5 * (nu * nu / s + math.log(2.0 * math.pi * s))
+        k = ph / s
+        self.x = x + k * nu
+        self.xr = self.xr + k * (zr - (self.xr[0] - self.xr[i]))
+        P = P - np.outer(k, ph)
+        self.P = 0.5 * (P + P.T)
+        return z, True
+
+
 class LoomingFilter:
-    """Kalman filter of ``(y = -ln R, L)`` with cloned references (module docstring).
+    """Interacting multiple model Kalman filter of ``(y = -ln R, L)`` with cloned references (module docstring).
 
     Use: :meth:`start` at the first frame of a run, then per frame
     :meth:`predict` to its time, :meth:`measure` against any live reference,
@@ -109,30 +209,49 @@ class LoomingFilter:
 
     def reset(self) -> None:
         """Forget everything (the next :meth:`start` begins a new run)."""
-        self._x = np.zeros(0)
-        self._P = np.zeros((0, 0))
-        self._xr = np.zeros(0)  # the shadow (ramp) estimate, for the latency
-        self._ids: list[int] = []  # clone id per state index >= 2
-        self._clone_t: dict[int, float] = {}
+        self._models: list[_Model] = []
+        self._mu = np.zeros(0)  # model probabilities
+        self._ids: list[int] = []  # clone id per clone slot
         self._next_id = 0
-        self._t0 = math.nan
         self._t = math.nan
+        self._pending = False  # measurements since the last model-probability update
+        self._xt = np.zeros(2)  # the shadow's true (y, L): its looming rises at 1/s per second beyond the model
+        self._clone_yt: list[float] = []  # the shadow's true y at each clone
         self.n_measurements = 0
         self.n_rejected = 0
 
     @property
     def started(self) -> bool:
-        return self._x.size >= 2
+        return bool(self._models)
+
+    @property
+    def model_probabilities(self) -> tuple[float, ...]:
+        """The weight of each model (steady first, when there are two)."""
+        self._settle()
+        return tuple(float(v) for v in self._mu)
 
     def start(self, t_s: float) -> int:
         """Begin a run at ``t_s`` (``y = 0`` exactly); returns the id of the first frame as a reference."""
         self.reset()
-        s0 = self.config.initial_looming_std
-        self._x = np.zeros(2)
-        self._P = np.diag([0.0, s0 * s0])
-        self._xr = np.zeros(2)
-        self._t0 = self._t = float(t_s)
+        cfg = self.config
+        qs = [cfg.steady_process_noise, cfg.process_noise] if cfg.steady_process_noise > 0 else [cfg.process_noise]
+        self._models = [_Model(q, cfg.initial_looming_std) for q in qs]
+        self._mu = np.full(len(qs), 1.0 / len(qs))
+        self._t = float(t_s)
         return self.clone()
+
+    def _settle(self) -> None:
+        """Fold the measurements' likelihoods into the model probabilities."""
+        if not self._pending or len(self._models) < 2:
+            self._pending = False
+            return
+        ll = np.array([m.loglik for m in self._models])
+        w = self._mu * np.exp(ll - ll.max())
+        s = float(w.sum())
+        if s > 0 and np.all(np.isfinite(w)):
+            self._mu = np.maximum(w / s, 1e-6)
+            self._mu /= self._mu.sum()
+        self._pending = False
 
     def predict(self, t_s: float) -> None:
         """Advance the state to ``t_s`` (not before the last time)."""
@@ -143,17 +262,27 @@ class LoomingFilter:
             raise LoomingError(f"LoomingFilter: time went back ({t_s!r} after {self._t!r})")
         if dt == 0:
             return
-        q2 = self.config.process_noise ** 2
-        x, P = self._x, self._P
-        # F = [[1, dt], [0, 1]] on (y, L); clones unchanged
-        x[0] += dt * x[1]
-        self._xr[0] += dt * self._xr[1]
-        P[0, :] += dt * P[1, :]
-        P[:, 0] += dt * P[:, 1]
-        P[0, 0] += q2 * dt ** 3 / 3.0
-        P[0, 1] += q2 * dt ** 2 / 2.0
-        P[1, 0] += q2 * dt ** 2 / 2.0
-        P[1, 1] += q2 * dt
+        self._settle()
+        if len(self._models) == 2:
+            # the IMM's mixing: each model starts from the others' estimates, weighted by the chance of a switch
+            p = 1.0 - math.exp(-self.config.switch_rate_per_s * dt)
+            T = np.array([[1.0 - p, p], [p, 1.0 - p]])
+            c = self._mu @ T  # predicted model probabilities
+            mix = (self._mu[:, None] * T) / np.maximum(c[None, :], 1e-300)  # mix[i, j] = P(i before | j now)
+            xs = [m.x.copy() for m in self._models]
+            Ps = [m.P.copy() for m in self._models]
+            xrs = [m.xr.copy() for m in self._models]
+            for j, m in enumerate(self._models):
+                x0 = mix[0, j] * xs[0] + mix[1, j] * xs[1]
+                P0 = sum(mix[i, j] * (Ps[i] + np.outer(xs[i] - x0, xs[i] - x0)) for i in range(2))
+                m.x, m.P = x0, P0
+                m.xr = mix[0, j] * xrs[0] + mix[1, j] * xrs[1]
+            self._mu = c
+        lin = [m.predict(dt) for m in self._models]
+        fyl, fll = (float(self._mu @ np.array([v[i] for v in lin])) for i in (0, 1))
+        xt = self._xt
+        xt[0] += fyl * xt[1] + 0.5 * dt * dt
+        xt[1] = fll * xt[1] + dt
         self._t = float(t_s)
 
     def clone(self) -> int:
@@ -162,19 +291,12 @@ class LoomingFilter:
             raise LoomingError("LoomingFilter.clone before start")
         if len(self._ids) >= self.config.max_clones:
             self.drop(self._ids[0])
-        n = self._x.size
-        x = np.append(self._x, self._x[0])
-        P = np.zeros((n + 1, n + 1))
-        P[:n, :n] = self._P
-        P[n, :n] = self._P[0, :]
-        P[:n, n] = self._P[:, 0]
-        P[n, n] = self._P[0, 0]
-        self._x, self._P = x, P
-        self._xr = np.append(self._xr, self._xr[0])
+        for m in self._models:
+            m.clone()
+        self._clone_yt.append(float(self._xt[0]))
         cid = self._next_id
         self._next_id += 1
         self._ids.append(cid)
-        self._clone_t[cid] = self._t
         return cid
 
     def has(self, ref_id: int) -> bool:
@@ -184,62 +306,60 @@ class LoomingFilter:
         """Forget a reference (no later measurement can use it)."""
         if ref_id not in self._ids:
             return
-        i = 2 + self._ids.index(ref_id)
-        keep = np.r_[0:i, i + 1 : self._x.size]
-        self._x, self._xr = self._x[keep], self._xr[keep]
-        self._P = self._P[np.ix_(keep, keep)]
+        j = self._ids.index(ref_id)
+        for m in self._models:
+            m.drop(j)
+        del self._clone_yt[j]
         self._ids.remove(ref_id)
-        self._clone_t.pop(ref_id, None)
 
     def measure(self, ref_id: int, ell: float, sigma: float) -> float:
         """Use ``ell = ln(R_ref / R_now) = y_now - y_ref`` with standard deviation ``sigma``.
 
-        Returns the normalised innovation (NaN when the reference is unknown or
-        the measurement not finite); a measurement beyond ``reject_sigma`` is
-        not used (counted in :attr:`n_rejected`).
+        Returns the normalised innovation of the more probable model (NaN when the
+        reference is unknown or the measurement not finite); a measurement beyond
+        ``reject_sigma`` in every model is not used (counted in :attr:`n_rejected`).
         """
         if ref_id not in self._ids or not (math.isfinite(ell) and math.isfinite(sigma) and sigma > 0):
             return math.nan
         cfg = self.config
-        i = 2 + self._ids.index(ref_id)
-        x, P = self._x, self._P
-        nu = float(ell - (x[0] - x[i]))
-        ph = P[:, 0] - P[:, i]  # P H^T
-        hph = float(ph[0] - ph[i])
-        r = sigma * sigma
-        s = hph + r
-        z = abs(nu) / math.sqrt(s)
-        if z > cfg.reject_sigma:
+        j = self._ids.index(ref_id)
+        zr = float(self._xt[0]) - self._clone_yt[j]  # the shadow's true difference
+        out = [m.measure(j, ell, sigma * sigma, cfg.huber_sigma, cfg.reject_sigma, zr) for m in self._models]
+        if any(used for _, used in out):
+            self.n_measurements += 1
+            self._pending = True
+        else:
             self.n_rejected += 1
-            return z
-        if z > cfg.huber_sigma:
-            # Huber: weight huber / z, i.e. the measurement's variance inflated until its innovation sits at the threshold's weight
-            r = s * z / cfg.huber_sigma - hph
-            s = hph + r
-        k = ph / s
-        self._x = x + k * nu
-        t0, tr = self._t0, self._clone_t[ref_id]
-        zr = 0.5 * (self._t - t0) ** 2 - 0.5 * (tr - t0) ** 2  # the shadow ramp's exact difference
-        self._xr = self._xr + k * (zr - (self._xr[0] - self._xr[i]))
-        self._P = P - np.outer(k, ph)
-        self._P = 0.5 * (self._P + self._P.T)
-        self.n_measurements += 1
-        return z
+        return out[int(np.argmax(self._mu))][0]
+
+    def _combined(self) -> tuple[float, float, float, float]:
+        """(y, L, var L, latency) of the mixture."""
+        self._settle()
+        mu = self._mu
+        ys = np.array([m.x[0] for m in self._models])
+        Ls = np.array([m.x[1] for m in self._models])
+        L = float(mu @ Ls)
+        var = float(mu @ (np.array([m.P[1, 1] for m in self._models]) + (Ls - L) ** 2))
+        lat = float(self._xt[1] - mu @ np.array([m.xr[1] for m in self._models]))
+        return float(mu @ ys), L, var, lat
 
     @property
     def looming(self) -> float:
-        return float(self._x[1]) if self.started else math.nan
+        return self._combined()[1] if self.started else math.nan
 
     @property
     def std(self) -> float:
-        return math.sqrt(max(float(self._P[1, 1]), 0.0)) if self.started else math.nan
+        return math.sqrt(max(self._combined()[2], 0.0)) if self.started else math.nan
 
     @property
     def latency_s(self) -> float:
-        """How far behind a looming that rises at a constant rate the estimate is (s)."""
-        if not self.started:
-            return math.nan
-        return float((self._t - self._t0) - self._xr[1])
+        """How far behind a looming that rises at a constant rate (beyond constant speed) the estimate is (s)."""
+        return self._combined()[3] if self.started else math.nan
+
+    @property
+    def log_range(self) -> float:
+        """``y = ln(R_first / R)`` at the last predicted time (NaN before the start)."""
+        return self._combined()[0] if self.started else math.nan
 
     @property
     def supported(self) -> bool:
@@ -247,11 +367,16 @@ class LoomingFilter:
                 and self.std <= self.config.max_valid_std_per_s)
 
     def predicted_log_range(self, ref_id: int, t_s: float) -> float:
-        """``ln(R_ref / R(t_s))`` the filter predicts (NaN for an unknown reference)."""
+        """``ln(R_ref / R(t_s))`` the filter predicts at constant closing speed (NaN for an unknown reference)."""
         if ref_id not in self._ids:
             return math.nan
-        i = 2 + self._ids.index(ref_id)
-        return float(self._x[0] + (float(t_s) - self._t) * self._x[1] - self._x[i])
+        self._settle()
+        j = 2 + self._ids.index(ref_id)
+        out = 0.0
+        for w, m in zip(self._mu, self._models):
+            g = 1.0 - min(float(m.x[1]) * (float(t_s) - self._t), 0.9)
+            out += float(w) * float(m.x[0] - math.log(g) - m.x[j])
+        return out
 
 
 def filter_track(t_s: np.ndarray, log_range: np.ndarray, sigma: float, config: FilterConfig | None = None,

@@ -36,13 +36,26 @@ class RobustConfig:
     dft_pad : float
         DFT side as a multiple of the window side (> 1 leaves room for a
         window enlarged by the expected magnification).
-    history : int
-        Baseline in frames: each new frame is matched against the frame this
-        many frames back (temporal fusion, module docstring; no lag at
-        constant speed, 2 frames' delay in a changing speed for 4).
+    keyframe_log_scale : float
+        The newest keyframe is renewed (the current frame becomes one) once the
+        log magnification since it would pass this at the next frame: the
+        baseline adapts to the evidence, a few frames at 10 Hz on a car closing
+        in, many at 30 Hz on a slow hand-held approach, none while standing still.
+        This one for the spectrum alone, whose error hardly grows with the
+        baseline (a long one: ln 1.16, eight frames of the paper's 1 Hz approach
+        at 1000 mm) ...
+    direct_keyframe_log_scale : float
+        ... and this one where the direct refinement runs (windows below
+        ``direct_below_px``), whose error grows with the baseline as the view of a
+        real object changes (3 %: 10 frames of a hand-held approach at 0.1/s and
+        30 Hz, 2 to 4 frames of KITTI's car).
+    max_keyframes : int
+        Every frame is matched against each of the last this many keyframes
+        (baselines from one to about two keyframe spacings), and the matches are
+        fused by the temporal filter (:mod:`looming.core.temporal`).
     max_baseline_scale, max_baseline_rotation_rad : float
-        The baseline shrinks below ``history`` frames when the predicted
-        magnification (or image rotation) over it would exceed these: large
+        A keyframe is renewed (or an older one given up) when the predicted
+        magnification (or image rotation) from it would exceed these: large
         steps and fast roll keep the two spectra within the matcher's reach.
     iterations : int
         Gauss-Newton iterations per match.
@@ -100,10 +113,6 @@ class RobustConfig:
         Gaussian-like, anisotropic MTF difference; :func:`looming.robust.match.match_spectra`):
         motion blur and defocus that vary from frame to frame no longer read as
         a change of scale.
-    renew_log_scale : float
-        The keyframe is also renewed once the log magnification since it would
-        pass this at the next frame (a baseline long enough to measure the scale
-        change well, short enough to follow a changing speed).
     renew_below_corr : float
         The keyframe is also renewed when a match's spectral correlation falls
         below this (0: never for that reason).
@@ -121,22 +130,6 @@ class RobustConfig:
     spectral_outlier_sigma : float
         In the spectral fit, log-spectrum samples whose residual exceeds this many
         robust standard deviations are down-weighted (Huber); 0 is plain least squares.
-    fusion_pairs : int
-        Temporal model: the looming at the newest frame is fitted to the log
-        range ratios of the last this many matches (each frame's match against
-        its reference), not to the newest alone; 1 is the single-pair estimate
-        ``(exp(ell) - 1) / x``.
-    fusion_model : str
-        ``"constant_acceleration"`` (the closing speed may change linearly over
-        the fitted span: no lag when the vehicle brakes, a little more noise) or
-        ``"constant_speed"`` (the closing speed is constant over the span).
-        Either is exact at constant speed.
-    fusion_recency : float
-        Each older match counts this times less in the fit (1: all alike).
-    fusion_outlier_sigma : float
-        Matches whose residual in the fit exceeds this many robust standard
-        deviations are down-weighted (Huber), so a blurred or shaken frame does
-        not pull the estimate.
     consensus_offset : float
         Windows smaller than ``consensus_below_px`` are matched together with
         four diagonal neighbours offset by this fraction of the window, and
@@ -178,11 +171,6 @@ class RobustConfig:
         textures and the method keeps within 1.5 ms a frame (on KITTI's lead car
         the refinement takes the error from 14.8 to 7.0 % at 64 px and from 22.5
         to 11.9 % at 128 px with the true track, tracked from 12.9 to 8.7 % at 160 px).
-    direct_history : int
-        For windows below ``direct_below_px`` (the direct refinement on), the
-        keyframe is renewed when it is this many frames old (instead of ``history``): the alignment's error grows
-        with the baseline (on KITTI's car, 0.0016 in log scale at one frame,
-        0.0022 at eight), and the track's fit gains nothing from older keyframes.
     direct_refine : bool
         Refine each match's log scale by a photometric affine alignment of the
         keyframe's window onto the frame, started from the spectral match
@@ -216,23 +204,48 @@ class RobustConfig:
         Iterations with Huber weights before Tukey's (the fit first settles from the spectral start).
     off_axis_correction : bool
         When the fixation point is off the principal point (a window cut where a
-        tracked point is, with no virtual rotation), the image magnification
-        there is the ratio of the depths ``Z``, not of the ranges ``R = Z sec
-        theta``: ``ln(R_key / R_now) = s0 - ln(sec theta_now / sec theta_key)``,
-        ``theta`` the angle of the fixation ray from the optical axis, for a surface
-        facing the optical axis (a car's rear ahead, a wall the camera faces).
-        Exactly 0 at the principal point.
-    fusion_source : str
-        What the temporal model fits: ``"track"``, the log range of the last
-        ``fusion_frames`` frames (each frame's keyframe log range plus its match,
-        chained over keyframes), with a free offset, so that the keyframe's age
-        adds no lag; ``"pairs"``, the last ``fusion_pairs`` matches, each over
-        its baseline from the keyframe (lag up to half the keyframe's age when the
-        speed changes, but a bad long-baseline match is outvoted by the others);
-        ``"auto"``: the track when each of its frames was matched by the direct
-        refinement (every link of the chain precise), else the pairs.
-    fusion_frames : int
-        Frames in the ``"track"`` fit (the newest included; 2 is the newest step alone).
+        tracked point is, with no virtual rotation), its move there magnifies
+        the window by itself: the part of the move that the camera's rotation
+        makes by ``1.5 ln(sec theta' / sec theta_key)`` (the image of a solid
+        angle grows as ``sec^3 theta`` with the ray's angle ``theta`` from the
+        optical axis; exact), the part its translation makes by ``ln(sec
+        theta_now / sec theta')`` (a surface facing the optical axis, a car's
+        rear or a wall ahead, magnifies as its depth, not its range).  Without a
+        gyro the whole move counts as translation; on KITTI's lead car (a
+        translating camera) the rotation's 1.5 read point 3 at 15-17 % against 7
+        % uncorrected and 15 % with 1.0, on the hand-held clips 1.5 and 1.0 read
+        alike (46-47 % on clip a).  What remains is the change of the surface's
+        foreshortening, which the stated uncertainty bounds.  Exactly 0 at the
+        principal point.
+    process_noise, steady_process_noise, switch_rate_per_s : float
+        The temporal filter's two models (:class:`looming.core.temporal.FilterConfig`):
+        the random walk of the looming beyond constant closing speed (1/s^1.5)
+        of a manoeuvring and of a steady motion, and how often the motion
+        switches between them (per s).
+    direct_noise, spectral_noise : float
+        Standard deviation of one log range ratio measured by the direct
+        refinement, or by the spectrum alone, for the filter.
+    max_valid_std_per_s : float
+        No estimate is given until the filter's standard error of the looming
+        is below this (1/s): no start-up transient.
+    fuse_spectral : bool
+        Where the direct refinement is used, the spectrum's own log scale of the
+        same pair is fused too (with ``spectral_noise``): its errors come from
+        the texture's statistics, not the pixels' alignment.
+    gyro_min_translation_px : float
+        With a gyro, the scale is read across the image direction of the
+        camera's translation (the point's image motion less the rotation's)
+        only where that displacement is at least this long.
+    gyro_noise : float
+        ... and it weighs against the mean scale as ``r^2 / (r^2 + gyro_noise^2)``,
+        ``r`` the pair's anisotropic strain (the most the change of
+        foreshortening can bias the mean): the mean where it cannot be biased
+        much, the readout across the translation where it can.
+    ambiguity_memory_s : float
+        Time constant (s) of the running mean of the anisotropic strain rate
+        whose half bounds what the change of the surface's foreshortening can do
+        to the mean magnification (Cipolla and Blake 1992); it is added to the
+        stated uncertainty unless a gyro resolves it.
     """
 
     min_wavelength_px: float = 4.0
@@ -240,7 +253,9 @@ class RobustConfig:
     n_log_radius: int = 32
     n_orient: int = 32
     dft_pad: float = 1.28
-    history: int = 8
+    keyframe_log_scale: float = 0.15
+    direct_keyframe_log_scale: float = 0.03
+    max_keyframes: int = 3
     max_baseline_scale: float = 1.3
     max_baseline_rotation_rad: float = 0.2
     iterations: int = 2
@@ -256,20 +271,15 @@ class RobustConfig:
     perspective_slant_every: int = 4
     min_motion_slant_change_rad: float = 0.03
     max_slant_rad: float = 1.45
-    fusion_pairs: int = 4
     fit_blur: bool = True
     spectral_outlier_sigma: float = 2.0
     blur_cut: float = 1.0
     renew_below_corr: float = 0.9
-    renew_log_scale: float = 10.0
     blurred_min_wavelength_frac: float = 0.03
     consensus_offset: float = 0.2
     consensus_below_px: int = 80
     min_turning_slant_rad: float = 0.26
     turning_axis_tolerance_rad: float = 0.35
-    fusion_model: str = "constant_speed"
-    fusion_outlier_sigma: float = 2.5
-    fusion_recency: float = 0.6
     min_window_scale: float = 0.6
     coarse_search_log_scale: float = 0.8
     max_scale_divergence: float = 1.2
@@ -278,7 +288,6 @@ class RobustConfig:
     confidence_contrast_factor: float = 5.0
     direct_refine: bool = True
     direct_below_px: int = 200
-    direct_history: int = 4
     direct_max_px: int = 128
     direct_iterations: int = 5
     direct_tolerance: float = 1e-4
@@ -290,21 +299,31 @@ class RobustConfig:
     direct_max_pixels: int = 4096
     direct_huber_iterations: int = 2
     off_axis_correction: bool = True
-    fusion_source: str = "auto"
-    fusion_frames: int = 4
+    process_noise: float = 0.05
+    steady_process_noise: float = 0.001
+    switch_rate_per_s: float = 0.2
+    direct_noise: float = 0.003
+    spectral_noise: float = 0.01
+    max_valid_std_per_s: float = 0.1
+    ambiguity_memory_s: float = 0.3
+    fuse_spectral: bool = True
+    gyro_min_translation_px: float = 0.75
+    gyro_noise: float = 0.01
 
     def __post_init__(self) -> None:
         check_ranges(self, {
-            "n_log_radius": (8, 256), "n_orient": (8, 256), "history": (1, 1000), "iterations": (1, 50), "slant_frames": (1, 1000),
-            "perspective_slant_every": (0, 1000), "slant_rate_frames": (2, 1000), "fusion_pairs": (1, 100), "consensus_below_px": (0, 100000),
+            "n_log_radius": (8, 256), "n_orient": (8, 256), "max_keyframes": (1, 8), "keyframe_log_scale": (1e-4, 1.0), "direct_keyframe_log_scale": (1e-4, 1.0), "iterations": (1, 50), "slant_frames": (1, 1000),
+            "perspective_slant_every": (0, 1000), "slant_rate_frames": (2, 1000), "consensus_below_px": (0, 100000),
             "min_contrast": (0.0, 1.0), "max_fine_ratio": (0.0, 1e3), "min_match_corr": (-1.0, 1.0), "strain_noise": (0.0, 10.0),
-            "min_motion_slant_change_rad": (0.0, 1.5), "fusion_recency": (0.0, 1.0), "renew_below_corr": (-1.0, 1.0), "renew_log_scale": (1e-4, 100.0),
+            "min_motion_slant_change_rad": (0.0, 1.5), "renew_below_corr": (-1.0, 1.0),
             "blur_cut": (0.0, 1e3), "spectral_outlier_sigma": (0.0, 100.0),
             "direct_max_px": (8, 100000), "direct_iterations": (1, 100), "direct_blur_px": (0.0, 20.0), "direct_tukey": (1.0, 100.0),
-            "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "fusion_frames": (2, 100), "direct_min_kept": (0.0, 1.0), "direct_max_pixels": (64, 10**7),
-            "direct_below_px": (0, 100000), "direct_history": (1, 1000), "direct_huber_iterations": (0, 100),
+            "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "direct_min_kept": (0.0, 1.0), "direct_max_pixels": (64, 10**7),
+            "direct_below_px": (0, 100000), "direct_huber_iterations": (0, 100),
+            "process_noise": (1e-4, 100.0), "steady_process_noise": (0.0, 100.0), "switch_rate_per_s": (0.0, 1e3), "direct_noise": (1e-6, 1.0), "spectral_noise": (1e-6, 1.0), "max_valid_std_per_s": (1e-4, 1e3),
+            "ambiguity_memory_s": (0.0, 1e3), "gyro_min_translation_px": (0.0, 1e4), "gyro_noise": (1e-6, 1.0),
         })
-        for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur"):
+        for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur", "fuse_spectral"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise LoomingError(f"{name} must be True or False, got {getattr(self, name)!r}")
         tol = self.direct_tolerance
@@ -312,16 +331,14 @@ class RobustConfig:
             raise LoomingError(f"direct_tolerance must be a number in (0, 1], got {tol!r}")
         if self.direct_huber_iterations > self.direct_iterations:
             raise LoomingError(f"direct_huber_iterations must be <= direct_iterations ({self.direct_iterations}), got {self.direct_huber_iterations!r}")
-        if self.fusion_source not in ("auto", "track", "pairs"):
-            raise LoomingError(f"fusion_source must be 'auto', 'track' or 'pairs', got {self.fusion_source!r}")
         if not (np.isfinite(self.min_wavelength_px) and self.min_wavelength_px >= 2.0):
             raise LoomingError(f"min_wavelength_px must be >= 2, got {self.min_wavelength_px!r}")
         if not (0.0 <= self.blurred_min_wavelength_frac < self.max_wavelength_frac):
             raise LoomingError(f"blurred_min_wavelength_frac must be in [0, max_wavelength_frac), got {self.blurred_min_wavelength_frac!r}")
         if not (0.0 < self.max_wavelength_frac <= 0.5):
             raise LoomingError(f"max_wavelength_frac must be in (0, 0.5], got {self.max_wavelength_frac!r}")
-        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("history", 1), ("iterations", 1), ("slant_frames", 1), ("perspective_slant_every", 0), ("slant_rate_frames", 2), ("fusion_pairs", 1), ("direct_max_px", 8), ("direct_iterations", 1), ("fusion_frames", 2),
-                         ("direct_below_px", 0), ("direct_history", 1), ("direct_max_pixels", 64), ("direct_huber_iterations", 0)):
+        for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("max_keyframes", 1), ("iterations", 1), ("slant_frames", 1), ("perspective_slant_every", 0), ("slant_rate_frames", 2), ("direct_max_px", 8), ("direct_iterations", 1),
+                         ("direct_below_px", 0), ("direct_max_pixels", 64), ("direct_huber_iterations", 0)):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < lo:
                 raise LoomingError(f"{name} must be an integer >= {lo}, got {v!r}")
@@ -333,10 +350,6 @@ class RobustConfig:
             raise LoomingError(f"max_baseline_scale must be > 1, got {self.max_baseline_scale!r}")
         if not (np.isfinite(self.max_baseline_rotation_rad) and self.max_baseline_rotation_rad > 0):
             raise LoomingError(f"max_baseline_rotation_rad must be > 0, got {self.max_baseline_rotation_rad!r}")
-        if self.fusion_model not in ("constant_acceleration", "constant_speed"):
-            raise LoomingError(f"fusion_model must be 'constant_acceleration' or 'constant_speed', got {self.fusion_model!r}")
-        if not self.fusion_outlier_sigma > 0:
-            raise LoomingError(f"fusion_outlier_sigma must be > 0, got {self.fusion_outlier_sigma!r}")
         if not self.slant_rate_evidence >= 0:
             raise LoomingError(f"slant_rate_evidence must be >= 0, got {self.slant_rate_evidence!r}")
         if not (0.0 < self.max_slant_rad < math.pi / 2):

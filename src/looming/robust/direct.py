@@ -262,12 +262,14 @@ def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[
 
 
 def direct_log_scale(
-    tpl: DirectTemplate, gray: np.ndarray, xy: tuple[float, float], log_scale: float, rotation_rad: float, cfg: RobustConfig
-) -> tuple[float, float]:
+    tpl: DirectTemplate, gray: np.ndarray, xy: tuple[float, float], log_scale: float, rotation_rad: float, cfg: RobustConfig,
+    return_affine: bool = False,
+) -> tuple[float, float] | tuple[float, float, np.ndarray | None]:
     """``(s, corr)``: the log magnification from the template to ``gray`` at ``xy``, refined from
     the spectral ``log_scale`` and ``rotation_rad``, and the final Hann-weighted correlation
     (NaNs when the warped window leaves the image, the fit degenerates, or the fit follows
-    something other than the surface at the fixation point).
+    something other than the surface at the fixation point).  With ``return_affine``, also the
+    fitted affine's linear part ``A`` (2 x 2, template pixels to frame pixels; None with the NaNs).
 
     The fit must hold at the fixation point: at least half the (Hann-weighted) pixels within
     ``0.15 N`` of the window's centre must keep weight.  If the first fit follows something
@@ -275,7 +277,7 @@ def direct_log_scale(
     weights concentrated on the centre (a Gaussian of ``0.15 N``) for its Huber iterations.
     """
     if not all(math.isfinite(v) for v in (xy[0], xy[1], log_scale, rotation_rad)) or abs(log_scale) > 5.0:
-        return math.nan, math.nan
+        return _out(math.nan, math.nan, None, return_affine)
     g = tpl.t.shape[0]
     k = 2 ** tpl.level
     m0 = math.exp(log_scale)
@@ -288,7 +290,7 @@ def direct_log_scale(
     half = int(math.ceil(0.55 * m0 * g * k * (abs(math.cos(rotation_rad)) + abs(math.sin(rotation_rad))))) + k * (int(3 * sig_now) + 4)
     crop = _blurred_crop(gray, float(xy[0]), float(xy[1]), half, tpl.level, sig_now)
     if crop is None:
-        return math.nan, math.nan
+        return _out(math.nan, math.nan, None, return_affine)
     img, px, py = crop
     img = _spline(img)
     c, s = math.cos(rotation_rad), math.sin(rotation_rad)
@@ -301,22 +303,26 @@ def direct_log_scale(
     for w_start in (tpl.w0, tpl.w0 * np.exp(-0.5 * r2 / (sig_c * sig_c)).astype(np.float32)):
         fit = _align(tpl, img, px, py, A0, w_start, cfg)
         if fit is None:
-            return math.nan, math.nan
+            return _out(math.nan, math.nan, None, return_affine)
         if float(wc @ fit[3][centre]) >= 0.5 * float(wc.sum()):
             break
     else:
-        return math.nan, math.nan
+        return _out(math.nan, math.nan, None, return_affine)
     (a11, a12, a21, a22), _, iw, _ = fit
     if float(tpl.info @ fit[3]) < cfg.direct_min_kept * float(tpl.info.sum()):
-        return math.nan, math.nan  # the robust weights dropped most of the structure: nothing agrees
+        return _out(math.nan, math.nan, None, return_affine)  # the robust weights dropped most of the structure: nothing agrees
     det_a = a11 * a22 - a12 * a21
     if not det_a > 0:
-        return math.nan, math.nan
+        return _out(math.nan, math.nan, None, return_affine)
     T, w0 = tpl.tv, tpl.w0
     sw = float(w0.sum())
     mi, mt = float(w0 @ iw) / sw, float(w0 @ T) / sw
     di, dt = iw - mi, T - mt
     den = math.sqrt(float(w0 @ (di * di)) * float(w0 @ (dt * dt)))
     if not den > 0:
-        return math.nan, math.nan
-    return 0.5 * math.log(det_a), float(w0 @ (di * dt)) / den
+        return _out(math.nan, math.nan, None, return_affine)
+    return _out(0.5 * math.log(det_a), float(w0 @ (di * dt)) / den, np.array([[a11, a12], [a21, a22]]), return_affine)
+
+
+def _out(s: float, corr: float, A: np.ndarray | None, with_affine: bool):  # noqa: ANN202
+    return (s, corr, A) if with_affine else (s, corr)

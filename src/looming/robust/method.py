@@ -1,4 +1,4 @@
-"""The streaming robust method (``method="robust"``): keyframe matching, slant and a temporal model per frame."""
+"""The streaming robust method (``method="robust"``): keyframe matching, slant and a temporal filter per frame."""
 
 from __future__ import annotations
 
@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from ..core.geometry import Camera
-from ..core.kinematics import fit_looming, fit_looming_track, looming_from_log_scale
+from ..core.geometry import Camera, rotation_fixating
 from ..core.options import config_from_options
 from ..core.results import LoomingError, LoomingEstimate, SlantEstimate
+from ..core.temporal import FilterConfig, LoomingFilter
 from .config import RobustConfig
 from .direct import DirectTemplate, direct_log_scale, direct_template
 from .grid import config_grid
@@ -23,18 +23,20 @@ from .spectrum import LogPolarSpectrum, window_spectrum
 __all__ = ["RobustMethod"]
 
 
+
 @dataclass(frozen=True)
 class _Keyframe:
-    """The reference every new frame is matched against, until it is renewed."""
+    """A reference the new frames are matched against, until it is given up."""
 
     t_s: float
+    ref_id: int  # its clone in the temporal filter
     specs: tuple[LogPolarSpectrum | None, ...]  # the main window's spectrum, then the consensus windows' (None: outside)
     sub_specs: tuple = ()  # the perspective slant's half-size sub-window spectra
-    log_range: float = 0.0  # ln(R_first / R_key) since the first frame of the run
     log_mean_scale: float = 0.0  # cumulative mean log magnification s0 (ln sqrt(gamma_first / gamma_key))
     n_frames: int = 0  # frames of the run up to the keyframe
     xy: tuple[float, float] = (math.nan, math.nan)  # the fixation point in the keyframe
     direct: DirectTemplate | None = None  # its window for the direct refinement
+    cam_R: np.ndarray | None = None  # the camera's orientation (from the gyro, relative to the run's start), if known
 
 
 @dataclass(frozen=True)
@@ -46,32 +48,71 @@ class _Range:
     tilt_rad: float
 
 
+@dataclass(frozen=True)
+class _Measurement:
+    """One frame's match against one keyframe."""
+
+    key: _Keyframe
+    match: SpectralMatch
+    spec: LogPolarSpectrum
+    ell: float  # ln(R_key / R_now)
+    sigma: float
+    direct: bool
+    gyro: float  # the weight of the readout across the translation's image direction (the gyro's) against the mean
+    strain_rate: tuple[float, float]  # the anisotropic strain over the baseline / its length (1/s)
+    range_: _Range
+    spectral_log_scale: float
+    direct_corr: float
+    slant: tuple[float, float, float, float]  # (static slant, tilt, slant from texture, fused slant) seen in this frame
+
+
+def _hat(w: np.ndarray) -> np.ndarray:
+    return np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+
+
+def _rotation(rotvec: np.ndarray) -> np.ndarray:
+    """``exp([rotvec]x)`` (Rodrigues)."""
+    th = float(np.linalg.norm(rotvec))
+    if th < 1e-12:
+        return np.eye(3) + _hat(rotvec)
+    k = _hat(rotvec / th)
+    return np.eye(3) + math.sin(th) * k + (1.0 - math.cos(th)) * (k @ k)
+
+
 class RobustMethod:
-    """``method="robust"``: log-polar spectral scale matching against a keyframe, with a temporal model.
+    """``method="robust"``: log-polar spectral scale matching against keyframes, with a temporal filter.
 
-    A thin stateful shell around :func:`~looming.robust.spectrum.window_spectrum`,
+    A stateful shell around :func:`~looming.robust.spectrum.window_spectrum`,
     :func:`~looming.robust.slant.spectral_slant`,
-    :func:`~looming.robust.match.match_spectra` and
-    :func:`~looming.core.kinematics.fit_looming`.  Each frame (:meth:`update`):
+    :func:`~looming.robust.match.match_spectra`,
+    :func:`~looming.robust.direct.direct_log_scale` and
+    :class:`~looming.core.temporal.LoomingFilter`.  Each frame (:meth:`update`):
 
-    1. the spectrum of the window enlarged by the magnification predicted since
-       the keyframe, so that both see the same surface patch (:meth:`_spectra`);
-       for windows below ``consensus_below_px``, also of four diagonal
-       neighbours (the consensus windows);
+    1. against each live keyframe (the last ``max_keyframes``): the spectrum of
+       the window enlarged by the magnification the filter predicts since it,
+       so that both see the same surface patch; the match (a coarse search at
+       the start of a run), the median log scale over the consensus windows
+       below ``consensus_below_px``, and the direct refinement below
+       ``direct_below_px`` (:meth:`_measure`);
     2. the static slant, from perspective once measured, else from the texture (:meth:`_static_slant`);
-    3. the match against the keyframe (:meth:`_match`; a coarse search at the
-       start of a run), the median log scale over the consensus windows;
-    4. the log range ratio from the match and the slant rate (:meth:`_log_range_ratio`),
-       the image's slant rate only when the strain gives evidence of turning (:meth:`_turning_evidence`);
-    5. the temporal model: the looming at the newest frame fitted to the last
-       ``fusion_pairs`` matches (:func:`~looming.core.kinematics.fit_looming`);
-    6. the keyframe renewed when it is ``history`` frames old or the next frame
-       would leave the matcher's reach (:meth:`_renew_keyframe`), the
+    3. each match's log range ratio, from the match and the slant rate
+       (:meth:`_log_range_ratio`, the image's slant rate only on evidence of
+       turning, :meth:`_turning_evidence`), less the camera rotation's part off
+       the principal point; with a gyro, the scale across the image direction
+       of the camera's translation (:meth:`_gyro_readout`);
+    4. the temporal filter: the matches fused with their baselines, the
+       looming with its standard error and latency; the stated uncertainty also
+       holds what the change of foreshortening can do to the mean scale (half
+       the anisotropic strain rate) unless a gyro resolved it;
+    5. the newest keyframe renewed once the next frame's magnification or
+       rotation from it would pass ``keyframe_log_scale`` or the matcher's
+       reach, or its match lost correlation (:meth:`_renew_due`); the
        perspective slant measured then.
 
-    An invalid frame (untextured, noise, NaN, window outside the image, no
-    match) clears the run: the next valid frame starts again and the one
-    after it gives an estimate.
+    No estimate is given until the filter's standard error is below
+    ``max_valid_std_per_s`` (the start of a run).  A frame that matches no
+    keyframe (untextured, noise, NaN, window outside the image) clears the
+    run: the next valid frame starts again.
 
     Parameters
     ----------
@@ -100,11 +141,16 @@ class RobustMethod:
         self._offsets: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
         if self.window_px < self.config.consensus_below_px and o > 0:
             self._offsets += ((o, o), (-o, o), (o, -o), (-o, -o))
+        cfg = self.config
+        self._filter_config = FilterConfig(process_noise=cfg.process_noise, steady_process_noise=cfg.steady_process_noise,
+                                           switch_rate_per_s=cfg.switch_rate_per_s, max_valid_std_per_s=cfg.max_valid_std_per_s,
+                                           max_clones=max(cfg.max_keyframes, 1) + 1)
         self.reset()
 
     def reset(self) -> None:
         cfg = self.config
-        self._key: _Keyframe | None = None
+        self._keys: list[_Keyframe] = []  # oldest first
+        self._filter = LoomingFilter(self._filter_config)
         self._last_t: float | None = None
         self._looming: float = math.nan
         self._rotation_rate: float = math.nan
@@ -112,10 +158,12 @@ class RobustMethod:
         self._slants: deque[tuple[float, float, float]] = deque(maxlen=cfg.slant_frames)  # (t, static, from motion)
         self._tan_xy: deque[tuple[float, float]] = deque(maxlen=cfg.slant_frames)  # perspective measurements
         self._persp_cache: tuple[float, float] | None = None
-        self._pairs: deque[tuple[float, float, float]] = deque(maxlen=cfg.fusion_pairs)  # (t_key, t, ell)
-        self._track: deque[tuple[float, float, bool]] = deque(maxlen=cfg.fusion_frames)  # (t, ln(R_first / R), matched directly)
         self._strain_rates: deque[tuple[float, float]] = deque(maxlen=cfg.slant_rate_frames)
+        self._strain_mean: np.ndarray | None = None  # running mean of the anisotropic strain rate (1/s)
         self._frames_since_key = 0
+        self._n_frames = 0
+        self._cam_R: np.ndarray | None = None  # the camera's orientation from the gyro, relative to the run's start
+        self._last_gyro: np.ndarray | None = None
 
     # -- slant ---------------------------------------------------------------
     def _fused_slant(self, t_s: float, slant_rad: float, motion_slant_rad: float, rate: float | None) -> float:
@@ -171,16 +219,71 @@ class RobustMethod:
         se = a.std(axis=0, ddof=1) / math.sqrt(len(a))
         return float(np.hypot(mean[0], mean[1])) >= cfg.slant_rate_evidence * max(float(np.hypot(se[0], se[1])), 1e-12)
 
-    # -- matching ------------------------------------------------------------
-    def _predicted(self, t_s: float) -> tuple[float | None, float]:
-        """Magnification and rotation predicted from the keyframe to ``t_s`` (None: no prediction yet)."""
-        assert self._key is not None
-        x = t_s - self._key.t_s
-        rho = self._rotation_rate * x if math.isfinite(self._rotation_rate) else 0.0
-        if not math.isfinite(self._looming):
-            return None, rho
-        return max(1.0 + self._looming * x, 0.1), rho
+    # -- geometry ------------------------------------------------------------
+    def _derotated(self, key: _Keyframe) -> tuple[float, float] | None:
+        """Where the keyframe's fixation point would be in this frame had the camera only turned
+        (the gyro's rotation since the keyframe); None without a gyro."""
+        if key.cam_R is None or self._cam_R is None:
+            return None
+        cam = self.camera
+        f = cam.focal_px
+        r = (self._cam_R @ key.cam_R.T) @ np.array([(key.xy[0] - cam.cx) / f, (key.xy[1] - cam.cy) / f, 1.0])
+        if not r[2] > 0:
+            return None
+        return (cam.cx + f * r[0] / r[2], cam.cy + f * r[1] / r[2])
 
+    def _off_axis_log_scale(self, key: _Keyframe, xy_now: tuple[float, float]) -> float:
+        """The mean log magnification that the window's move off the principal point alone gives
+        (0 without the off-axis correction): ``1.5 ln(sec theta' / sec theta_key)`` for the part of
+        the move the camera's rotation makes (the image of a solid angle grows as ``sec^3``;
+        exact), ``ln(sec theta_now / sec theta')`` for the part its translation makes (a surface
+        facing the optical axis: the depth ratio, not the range ratio); without a gyro the whole
+        move counts as translation."""
+        if not self.config.off_axis_correction:
+            return 0.0
+        ls = self.camera.log_sec
+        mid = self._derotated(key)
+        if mid is None:
+            return ls(xy_now) - ls(key.xy)
+        return 1.5 * (ls(mid) - ls(key.xy)) + (ls(xy_now) - ls(mid))
+
+    def _virtual_jacobian(self, xy: tuple[float, float]) -> np.ndarray:
+        """The 2 x 2 Jacobian at ``xy`` of the map from image pixels to the pixels of the camera
+        turned to fixate ``xy`` (:func:`looming.core.geometry.rotation_fixating`)."""
+        cam = self.camera
+        R = rotation_fixating(cam, xy)
+        f = cam.focal_px
+        r = np.array([(xy[0] - cam.cx) / f, (xy[1] - cam.cy) / f, 1.0])
+        p = R @ r  # along the new optical axis: (0, 0, |r|)
+        # d(virtual normalised)/d(normalised) = (R[:2, :2] * p2 - p[:2] R[2, :2]) / p2^2, evaluated at p = (0, 0, p2)
+        return R[:2, :2] / p[2]
+
+    def _gyro_readout(self, key: _Keyframe, A: np.ndarray | None, m: SpectralMatch, xy_now: tuple[float, float]) -> float:
+        """``ln(R_key / R_now)`` as the scale across the image direction of the camera's translation
+        (the gyro removes the rotation from the point's image motion; what is left is the
+        translation's), which the change of the surface's foreshortening does not touch
+        (module docstring of :mod:`looming.robust`); NaN when it cannot be read.
+
+        ``A`` is the direct refinement's affine (image pixels of the keyframe to the frame's),
+        taken into the two virtually fixated views; without it the spectral strain stands in.
+        """
+        derot = self._derotated(key)
+        if derot is None:
+            return math.nan
+        d = np.array([xy_now[0] - derot[0], xy_now[1] - derot[1]])  # the translation's image displacement
+        if not float(np.hypot(*d)) >= self.config.gyro_min_translation_px:
+            return math.nan
+        j_now = self._virtual_jacobian(xy_now)
+        u = j_now @ d
+        w = np.array([-u[1], u[0]]) / float(np.hypot(*u))  # across the translation, in the current virtual view
+        if A is not None:
+            av = j_now @ A @ np.linalg.inv(self._virtual_jacobian(key.xy))
+            return float(math.log(np.linalg.norm(av.T @ w)))
+        # the spectrum's directional scale s(phi) = s0 + p cos 2phi + q sin 2phi (image axes)
+        phi = math.atan2(w[1], w[0])
+        return m.log_scale + m.strain_p * math.cos(2 * phi) + m.strain_q * math.sin(2 * phi) - self._off_axis_log_scale(key, xy_now)
+
+    # -- matching ------------------------------------------------------------
     def _spectra(self, gray: np.ndarray, fixation_xy: tuple[float, float], scale: float) -> list[LogPolarSpectrum | None]:
         """The main window's spectrum (checked for texture and noise) and the consensus windows'
         (None where they leave the image), each enlarged by ``scale`` about the fixation point."""
@@ -192,17 +295,16 @@ class RobustMethod:
             out.append(sp if (i == 0 or sp.valid) else None)
         return out
 
-    def _match(self, specs: list[LogPolarSpectrum | None], scale: float, rho0: float) -> SpectralMatch:
-        """The main window's match against the keyframe; its log scale replaced by the median over
+    def _match(self, key: _Keyframe, specs: list[LogPolarSpectrum | None], scale: float, rho0: float) -> SpectralMatch:
+        """The main window's match against ``key``; its log scale replaced by the median over
         the consensus windows that match."""
         cfg = self.config
-        assert self._key is not None
-        m = match_spectra(self._key.specs[0], specs[0], math.log(scale), rho0, cfg.iterations, config=cfg)
+        m = match_spectra(key.specs[0], specs[0], math.log(scale), rho0, cfg.iterations, config=cfg)
         max_u = None
         if m.valid and cfg.fit_blur and abs(m.blur[0]) + math.hypot(m.blur[1], m.blur[2]) > cfg.blur_cut and cfg.blurred_min_wavelength_frac > 0:
             # the blur changed strongly between the frames: match again without the band's finest part
             max_u = math.log(1.0 / cfg.blurred_min_wavelength_frac)
-            m2 = match_spectra(self._key.specs[0], specs[0], m.log_scale, m.rotation_rad, cfg.iterations, config=cfg, max_u=max_u)
+            m2 = match_spectra(key.specs[0], specs[0], m.log_scale, m.rotation_rad, cfg.iterations, config=cfg, max_u=max_u)
             if m2.valid and m2.corr > m.corr:  # the coarser band agrees better: the fine scales were blurred
                 m = m2
             else:  # the fine scales did not blur (e.g. the texture itself changed): keep the whole band
@@ -210,7 +312,7 @@ class RobustMethod:
         if not m.valid or len(self._offsets) == 1:
             return m
         scales = [m.log_scale]
-        for ref, sp in zip(self._key.specs[1:], specs[1:]):
+        for ref, sp in zip(key.specs[1:], specs[1:]):
             if ref is None or sp is None:
                 continue
             # the neighbours give only their log scale: one warm-started step, no strain or blur terms
@@ -222,8 +324,9 @@ class RobustMethod:
         return SpectralMatch(float(np.median(scales)), m.strain_p, m.strain_q, m.rotation_rad, m.gain, m.corr, True)
 
     def _log_range_ratio(self, m: SpectralMatch, rate: float | None, x: float, slant_rad: float, tilt: float) -> _Range:
-        """``ln(R_key / R_now)``: the across-tilt strain (the D_min term of NOTES.md, free of the
-        change of foreshortening), i.e. the corrected eq. (13) in integrated form."""
+        """``ln(R_key / R_now)`` in the image's own geometry: the across-tilt strain (the D_min
+        term of NOTES.md, free of the change of foreshortening), i.e. the corrected eq. (13) in
+        integrated form."""
         cfg = self.config
         r = math.hypot(m.strain_p, m.strain_q)
         psi = (0.5 * math.atan2(m.strain_q, m.strain_p)) % math.pi  # direction of the largest strain
@@ -253,47 +356,19 @@ class RobustMethod:
         conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr)
         return float(np.clip(conf_match, 0.0, 1.0) * min(1.0, spec.contrast / (cfg.confidence_contrast_factor * cfg.min_contrast)))
 
-    # -- keyframes -----------------------------------------------------------
-    def _new_keyframe(self, gray: np.ndarray, fixation_xy: tuple[float, float], t_s: float, log_range: float, log_mean_scale: float,
-                      n_frames: int, plain: list[LogPolarSpectrum | None] | None = None) -> None:
-        """Make this frame the keyframe: its plain spectra (reused when given) and, with the
-        perspective slant on, its sub-window spectra."""
-        specs = plain if plain is not None else self._spectra(gray, fixation_xy, 1.0)
-        subs = tuple(sub_window_spectra(gray, fixation_xy, self.window_px, self.config)) if self._persp else ()
-        tpl = direct_template(gray, fixation_xy, self.window_px, self.config) if self._direct else None
-        self._key = _Keyframe(t_s, tuple(specs), subs, log_range, log_mean_scale, n_frames, (float(fixation_xy[0]), float(fixation_xy[1])), tpl)
-        if n_frames == 0:  # the start of a run: the track's first frame
-            self._track.clear()
-            self._track.append((t_s, 0.0, True))
-
-    def _renew_due(self, t_s: float, corr: float) -> bool:
-        """Whether the next frame (one interval on) would be too old, too magnified or too
-        turned to match against the keyframe, or the match has lost correlation (the
-        surface's pattern itself changes: shorter baselines then)."""
-        cfg, key = self.config, self._key
-        assert key is not None
-        if corr < cfg.renew_below_corr:
-            return True
-        dt = t_s - (self._last_t if self._last_t is not None else key.t_s)
-        x_next = t_s + dt - key.t_s
-        if self._frames_since_key >= (cfg.direct_history if self._direct else cfg.history):
-            return True
-        if math.isfinite(self._looming) and abs(math.log1p(max(self._looming * x_next, -0.9))) > min(math.log(cfg.max_baseline_scale), cfg.renew_log_scale):
-            return True
-        return math.isfinite(self._rotation_rate) and abs(self._rotation_rate * x_next) > cfg.max_baseline_rotation_rad
-
-    # -- the stream ----------------------------------------------------------
-    def update(self, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], slant_rate_rad_s: float | None,
-               angular_velocity_rad_s: tuple[float, float, float] | None = None) -> LoomingEstimate:
+    def _measure(self, key: _Keyframe, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], rate: float | None,
+                 slant_seen: tuple[float, float, float, float] | None, gyro: bool, first: bool) -> _Measurement | str:
+        """The frame's match against ``key``, or the reason it has none.  ``slant_seen`` is the
+        frame's slant as already measured (None: measure it here, from this window's spectrum)."""
         cfg, n = self.config, self.window_px
-        rate = None if slant_rate_rad_s is None else float(slant_rate_rad_s)
-        # 1. the spectra, enlarged by the magnification predicted since the keyframe
-        if self._key is None:
-            scale, rho0 = 1.0, 0.0
-        else:
-            pred, rho0 = self._predicted(t_s)
-            scale = 1.0 if pred is None else pred
+        x = t_s - key.t_s
         wmax = config_grid(n, cfg).dft / n - 1e-6
+        rot = self._off_axis_log_scale(key, fixation_xy)
+        rho0 = self._rotation_rate * x if math.isfinite(self._rotation_rate) else 0.0
+        if first:
+            scale = 1.0
+        else:
+            scale = math.exp(self._filter.predicted_log_range(key.ref_id, t_s) + rot)
         scale = min(max(scale, cfg.min_window_scale), wmax)
         if abs(scale - 1.0) <= 1e-3:
             scale = 1.0
@@ -301,88 +376,205 @@ class RobustMethod:
         spec = specs[0]
         assert spec is not None
         if not spec.valid:
-            reason = spec.reason
-            if self._key is not None and scale != 1.0 and reason == "window leaves the image":
+            if scale != 1.0 and spec.reason == "window leaves the image":
                 # the plain window would see a smaller surface patch than the keyframe and
                 # bias the scale low, so no estimate is better than a wrong one
-                reason = "the window enlarged by the expected magnification leaves the image (fixation too near the border)"
-            self.reset()
-            return LoomingEstimate.invalid(t_s, reason, self.name, extras={"contrast": spec.contrast})
-        # 2. static slant
-        slant_static, tilt, tex_slant = self._static_slant(spec)
-        slant = self._fused_slant(t_s, slant_static, math.nan, rate)
-        extras: dict[str, Any] = {"contrast": spec.contrast, "fine_ratio": spec.fine_ratio, "slant_texture_rad": tex_slant}
-        if self._key is None:
-            self._new_keyframe(gray, fixation_xy, t_s, 0.0, 0.0, 0, specs if scale == 1.0 else None)
-            self._frames_since_key = 0
-            self._slants.append((t_s, slant_static, math.nan))
-            self._last_t = t_s
-            return LoomingEstimate.invalid(t_s, "need a second frame", self.name, slant_rad=slant, tilt_rad=tilt, density=1.0, extras=extras)
-        # 3. match against the keyframe (a coarse search, then a refinement, at the start of a run)
-        key = self._key
-        x = t_s - key.t_s
-        if not math.isfinite(self._looming):
+                return "the window enlarged by the expected magnification leaves the image (fixation too near the border)"
+            return spec.reason
+        if first:
             s0, rho0 = coarse_scale_rotation(key.specs[0], spec, cfg.coarse_search_log_scale)
             scale = min(max(math.exp(s0), cfg.min_window_scale), wmax)
             specs = self._spectra(gray, fixation_xy, scale)
             spec = specs[0]
             if not spec.valid:
-                self.reset()
-                return LoomingEstimate.invalid(t_s, "the window enlarged by the expected magnification leaves the image "
-                                               "(fixation too near the border)", self.name, slant_rad=slant, tilt_rad=tilt, extras=extras)
-        m = self._match(specs, scale, rho0)
+                return "the window enlarged by the expected magnification leaves the image (fixation too near the border)"
+        if slant_seen is None:
+            slant_static, tilt, tex_slant = self._static_slant(spec)
+            slant_seen = (slant_static, tilt, tex_slant, self._fused_slant(t_s, slant_static, math.nan, rate))
+        slant, tilt = slant_seen[3], slant_seen[1]
+        m = self._match(key, specs, scale, rho0)
         if not m.valid or m.corr < cfg.min_match_corr:
-            reason = m.reason if not m.valid else f"frames do not match (spectral correlation {m.corr:.2f} < {cfg.min_match_corr})"
-            # start again from this frame
-            self.reset()
-            self._new_keyframe(gray, fixation_xy, t_s, 0.0, 0.0, 0)
-            self._frames_since_key = 0
-            self._last_t = t_s
-            return LoomingEstimate.invalid(t_s, reason, self.name, slant_rad=slant, tilt_rad=tilt, extras=extras)
-        # 3b. the direct refinement of the log scale, where it agrees with the spectrum
-        spectral_log_scale, direct_corr, direct = m.log_scale, math.nan, False
+            return m.reason if not m.valid else f"frames do not match (spectral correlation {m.corr:.2f} < {cfg.min_match_corr})"
+        # the direct refinement of the log scale, where it agrees with the spectrum
+        spectral_log_scale, direct_corr, direct, A = m.log_scale, math.nan, False, None
         if key.direct is not None:
-            s_dir, direct_corr = direct_log_scale(key.direct, gray, fixation_xy, m.log_scale, m.rotation_rad, cfg)
+            s_dir, direct_corr, A_dir = direct_log_scale(key.direct, gray, fixation_xy, m.log_scale, m.rotation_rad, cfg, return_affine=True)
             if math.isfinite(s_dir) and direct_corr >= cfg.direct_min_corr and abs(s_dir - m.log_scale) <= cfg.direct_max_change:
-                m, direct = replace(m, log_scale=s_dir), True
-        # 4. log range ratio over the baseline; off the principal point, from depths to ranges
-        self._strain_rates.append((m.strain_p / x, m.strain_q / x))
+                m, direct, A = replace(m, log_scale=s_dir), True, A_dir
         rr = self._log_range_ratio(m, rate, x, slant, tilt)
-        tilt = rr.tilt_rad
-        ell = rr.ell - (self.camera.log_sec(fixation_xy) - self.camera.log_sec(key.xy) if cfg.off_axis_correction else 0.0)
-        log_range = key.log_range + ell
-        # 5. the temporal model: the newest pair alone, then fitted over the recent frames (or pairs)
-        L_pair = looming_from_log_scale(ell, x)
-        self._pairs.append((key.t_s, t_s, ell))
-        self._track.append((t_s, log_range, direct))
-        L = L_pair
-        use_track = cfg.fusion_source == "track" or (cfg.fusion_source == "auto" and all(q[2] for q in self._track))
-        if use_track:
-            if len(self._track) >= 2:
-                L_fit, _, _ = fit_looming_track([q[0] for q in self._track], [q[1] for q in self._track], t_s, cfg.fusion_model, cfg.fusion_outlier_sigma, recency=cfg.fusion_recency)
-                if math.isfinite(L_fit):
-                    L = L_fit
-        elif len(self._pairs) > 1:
-            L_fit, _, _ = fit_looming(list(self._pairs), t_s, cfg.fusion_model, cfg.fusion_outlier_sigma, recency=cfg.fusion_recency)
-            if math.isfinite(L_fit):
-                L = L_fit
+        ell = rr.ell - rot
+        if A is not None:
+            # the strain of the affine in the virtually fixated views: half the log ratio of its singular values
+            av = self._virtual_jacobian(fixation_xy) @ A @ np.linalg.inv(self._virtual_jacobian(key.xy))
+            sym = 0.5 * (av + av.T) / math.sqrt(max(abs(float(np.linalg.det(av))), 1e-12))
+            strain = (0.5 * float(sym[0, 0] - sym[1, 1]), float(sym[0, 1]))
+        else:
+            strain = (m.strain_p, m.strain_q)
+        gyro_weight = 0.0
+        if gyro and rate is None:
+            g = self._gyro_readout(key, A, m, fixation_xy)
+            if math.isfinite(g) and abs(g - ell) <= cfg.direct_max_change:
+                # the readout across the translation has no foreshortening bias (at most the strain r) but
+                # more noise: weigh it by how much bias the mean could carry
+                r2 = strain[0] ** 2 + strain[1] ** 2
+                gyro_weight = r2 / (r2 + cfg.gyro_noise ** 2)
+                ell += gyro_weight * (g - ell)
+        sigma = cfg.direct_noise if direct else cfg.spectral_noise
+        sigma = math.hypot(sigma, gyro_weight * cfg.gyro_noise)  # the readout across the translation is the noisier
+        return _Measurement(key, m, spec, ell, sigma, direct, gyro_weight, (strain[0] / x, strain[1] / x), rr, spectral_log_scale, direct_corr,
+                            slant_seen)
+
+    # -- keyframes -----------------------------------------------------------
+    def _new_keyframe(self, gray: np.ndarray, fixation_xy: tuple[float, float], t_s: float, log_mean_scale: float,
+                      n_frames: int, plain: list[LogPolarSpectrum | None] | None = None) -> None:
+        """Make this frame a keyframe: its plain spectra (reused when given), its clone in the
+        filter and, with the perspective slant on, its sub-window spectra."""
+        specs = plain if plain is not None else self._spectra(gray, fixation_xy, 1.0)
+        subs = tuple(sub_window_spectra(gray, fixation_xy, self.window_px, self.config)) if self._persp else ()
+        tpl = direct_template(gray, fixation_xy, self.window_px, self.config) if self._direct else None
+        ref = self._filter.start(t_s) if not self._filter.started else self._filter.clone()
+        key = _Keyframe(t_s, ref, tuple(specs), subs, log_mean_scale, n_frames, (float(fixation_xy[0]), float(fixation_xy[1])), tpl,
+                        None if self._cam_R is None else self._cam_R.copy())
+        self._keys.append(key)
+        while len(self._keys) > self.config.max_keyframes:
+            self._filter.drop(self._keys.pop(0).ref_id)
+        self._frames_since_key = 0
+
+    def _out_of_reach(self, key: _Keyframe, t_s: float) -> bool:
+        """Whether the magnification or rotation from ``key`` to ``t_s`` is beyond the matcher's reach."""
+        cfg = self.config
+        ell = self._filter.predicted_log_range(key.ref_id, t_s)
+        if math.isfinite(ell) and abs(ell) > math.log(cfg.max_baseline_scale):
+            return True
+        return math.isfinite(self._rotation_rate) and abs(self._rotation_rate * (t_s - key.t_s)) > cfg.max_baseline_rotation_rad
+
+    def _renew_due(self, t_s: float, corr: float) -> bool:
+        """Whether the next frame (one interval on) would be too magnified or turned from the
+        newest keyframe, past ``keyframe_log_scale`` or the matcher's reach, or the match has
+        lost correlation (the surface's pattern itself changes: shorter baselines then)."""
+        cfg, key = self.config, self._keys[-1]
+        if corr < cfg.renew_below_corr:
+            return True
+        dt = t_s - (self._last_t if self._last_t is not None else key.t_s)
+        x_next = t_s + dt - key.t_s
+        ell_next = self._filter.predicted_log_range(key.ref_id, t_s + dt)
+        limit = cfg.direct_keyframe_log_scale if self._direct else cfg.keyframe_log_scale
+        if math.isfinite(ell_next) and abs(ell_next) > min(math.log(cfg.max_baseline_scale), limit):
+            return True
+        return math.isfinite(self._rotation_rate) and abs(self._rotation_rate * x_next) > cfg.max_baseline_rotation_rad
+
+    def _integrate_gyro(self, t_s: float, w: tuple[float, float, float] | None) -> None:
+        """The camera's orientation since the run's start from the gyro (None once a frame of the
+        run lacks a reading: the keyframes after it then carry none)."""
+        if w is None:
+            self._cam_R, self._last_gyro = None, None
+            return
+        wv = np.asarray(w, dtype=float)
+        if not self._keys:  # the first frame of a run
+            self._cam_R = np.eye(3)
+        elif self._cam_R is not None and self._last_gyro is not None and self._last_t is not None:
+            dt = t_s - self._last_t
+            # a static direction d in camera coordinates evolves as d' = -w x d: R_now = exp(-[w dt]x) R_last
+            self._cam_R = _rotation(-0.5 * (wv + self._last_gyro) * dt) @ self._cam_R
+        else:
+            self._cam_R = None
+        self._last_gyro = wv
+
+    # -- the stream ----------------------------------------------------------
+    def update(self, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], slant_rate_rad_s: float | None,
+               angular_velocity_rad_s: tuple[float, float, float] | None = None) -> LoomingEstimate:
+        cfg = self.config
+        rate = None if slant_rate_rad_s is None else float(slant_rate_rad_s)
+        self._integrate_gyro(t_s, angular_velocity_rad_s)
+        plain = self._spectra(gray, fixation_xy, 1.0) if not self._keys else None
+        if plain is not None:
+            spec0 = plain[0]
+            assert spec0 is not None
+            if not spec0.valid:
+                self.reset()
+                return LoomingEstimate.invalid(t_s, spec0.reason, self.name, extras={"contrast": spec0.contrast})
+            slant_static, tilt, tex_slant = self._static_slant(spec0)
+            slant = self._fused_slant(t_s, slant_static, math.nan, rate)
+            self._new_keyframe(gray, fixation_xy, t_s, 0.0, 0, plain)
+            self._slants.append((t_s, slant_static, math.nan))
+            self._last_t = t_s
+            self._n_frames = 1
+            return LoomingEstimate.invalid(t_s, "need a second frame", self.name, slant_rad=slant, tilt_rad=tilt, density=1.0,
+                                           extras={"contrast": spec0.contrast, "fine_ratio": spec0.fine_ratio, "slant_texture_rad": tex_slant})
+        # 1. the matches against the live keyframes, the newest first (it measures the frame's slant)
+        first = not math.isfinite(self._looming)
+        self._filter.predict(t_s)
+        newest = self._keys[-1]
+        meas: list[_Measurement] = []
+        reason = ""
+        for key in reversed(self._keys):
+            if key is not newest and self._out_of_reach(key, t_s):
+                self._keys.remove(key)  # an older keyframe the matcher cannot reach any more: give it up
+                self._filter.drop(key.ref_id)
+                continue
+            r = self._measure(key, gray, t_s, fixation_xy, rate, meas[0].slant if meas else None, angular_velocity_rad_s is not None,
+                              first and key is newest)
+            if isinstance(r, str):
+                if key is newest:
+                    reason = r
+                    break
+                self._keys.remove(key)  # an older keyframe out of reach: give it up
+                self._filter.drop(key.ref_id)
+                continue
+            meas.append(r)
+        if not meas:
+            # the newest keyframe does not match: start again from this frame
+            self.reset()
+            self._integrate_gyro(t_s, angular_velocity_rad_s)
+            plain = self._spectra(gray, fixation_xy, 1.0)
+            p0 = plain[0]
+            assert p0 is not None
+            if p0.valid:
+                self._new_keyframe(gray, fixation_xy, t_s, 0.0, 0, plain)
+                self._last_t = t_s
+                self._n_frames = 1
+            return LoomingEstimate.invalid(t_s, reason or "frames do not match", self.name, extras={"contrast": p0.contrast})
+        slant_static, tilt, tex_slant, slant = meas[0].slant
+        extras: dict[str, Any] = {"slant_texture_rad": tex_slant}
+        best = meas[0]
+        m, spec = best.match, best.spec
+        x = t_s - newest.t_s
+        # 2. the filter
+        for q in meas:
+            self._filter.measure(q.key.ref_id, q.ell, q.sigma)
+            if self.config.fuse_spectral and q.direct:
+                # the spectrum's own reading of the same pair: partly independent errors (texture statistics,
+                # not pixel alignment), so the two together are better than either alone
+                self._filter.measure(q.key.ref_id, q.ell - (q.match.log_scale - q.spectral_log_scale), self.config.spectral_noise)
+        self._strain_rates.append((m.strain_p / x, m.strain_q / x))
+        L, std = self._filter.looming, self._filter.std
         self._looming = L
         self._rotation_rate = m.rotation_rad / x
-        log_mean_scale = key.log_mean_scale + m.log_scale
+        # what the change of foreshortening can do to the mean scale: half the anisotropic strain rate
+        # (a running mean of the strain rate vector, so that its noise averages out)
+        sr = np.array(best.strain_rate)
+        dt_last = t_s - (self._last_t if self._last_t is not None else newest.t_s)
+        a = 1.0 if cfg.ambiguity_memory_s <= 0 or self._strain_mean is None else min(1.0, dt_last / cfg.ambiguity_memory_s)
+        self._strain_mean = sr if self._strain_mean is None else (1.0 - a) * self._strain_mean + a * sr
+        ambiguity = 0.0 if rate is not None else (1.0 - best.gyro) * 0.5 * float(np.hypot(*self._strain_mean))
+        std_total = math.sqrt(std * std + ambiguity * ambiguity)
+        log_mean_scale = newest.log_mean_scale + m.log_scale
         self._frames_since_key += 1
-        # 6. renew the keyframe when due; measure the perspective slant against the old one then
+        self._n_frames += 1
+        rr = best.range_
+        tilt = rr.tilt_rad
+        # 3. renew the keyframe when due; measure the perspective slant against the old one then
         txy = (math.nan, math.nan)
         renew = self._renew_due(t_s, m.corr)
-        # the perspective slant: at every renewal, and every frame until there are three measurements
+        periodic = cfg.perspective_slant_every > 0 and self._frames_since_key % cfg.perspective_slant_every == 0
         early = sum(1 for q in self._tan_xy if math.isfinite(q[0])) < 3
-        if self._persp and key.sub_specs and not math.isfinite(rr.motion_slant_rad) and (renew or early):
-            txy = perspective_tan_slant(list(key.sub_specs), gray, fixation_xy, n, cfg, m.log_scale, self.camera.focal_px)
+        if self._persp and newest.sub_specs and not math.isfinite(rr.motion_slant_rad) and (renew or early or periodic):
+            txy = perspective_tan_slant(list(newest.sub_specs), gray, fixation_xy, self.window_px, cfg, m.log_scale, self.camera.focal_px)
             if math.isfinite(txy[0]) or renew:
                 self._tan_xy.append(txy)
                 self._persp_cache = None
         if renew:
-            self._new_keyframe(gray, fixation_xy, t_s, log_range, log_mean_scale, key.n_frames + self._frames_since_key)
-            self._frames_since_key = 0
+            self._new_keyframe(gray, fixation_xy, t_s, log_mean_scale, newest.n_frames + self._frames_since_key)
         p_slant, p_tilt = self._perspective_slant()
         if math.isfinite(p_slant) and not math.isfinite(rr.motion_slant_rad):
             slant_static, tilt, slant = p_slant, p_tilt, p_slant
@@ -392,11 +584,19 @@ class RobustMethod:
         self._slants.append((t_s, slant_static, rr.motion_slant_rad))
         self._last_t = t_s
         extras.update({
+            "contrast": spec.contrast, "fine_ratio": spec.fine_ratio,
             "strain_pq": (round(m.strain_p, 5), round(m.strain_q, 5)), "log_scale": round(m.log_scale, 5), "corr": m.corr,
-            "baseline_s": x, "log_range_ratio": ell, "log_scale_spectral": round(spectral_log_scale, 5), "direct_corr": direct_corr, "fusion": "track" if use_track else "pairs", "rotation_rad": m.rotation_rad, "range_ratio": math.exp(-log_range),
-            "looming_pair_per_s": L_pair, "fused_pairs": len(self._pairs), "blur_change": m.blur,
+            "baseline_s": x, "log_range_ratio": best.ell, "log_scale_spectral": round(best.spectral_log_scale, 5), "direct_corr": best.direct_corr,
+            "rotation_rad": m.rotation_rad, "range_ratio": math.exp(-self._filter.log_range), "matches": len(meas),
+            "baselines_s": [round(t_s - q.key.t_s, 6) for q in meas], "direct": best.direct, "gyro_readout": best.gyro,
+            "looming_filter_std_per_s": std, "foreshortening_std_per_s": ambiguity, "blur_change": m.blur,
         })
+        if not self._filter.supported:
+            return LoomingEstimate.invalid(
+                t_s, f"the fit is not yet supported (standard error {std:.3f}/s > {cfg.max_valid_std_per_s:g}/s)", self.name,
+                slant_rad=slant, tilt_rad=tilt, density=math.exp(-log_mean_scale), extras=extras)
         return LoomingEstimate(
             t_s=t_s, looming_per_s=L, slant_rad=slant, tilt_rad=tilt, valid=True, confidence=self._confidence(m, spec),
-            density=math.exp(-log_mean_scale), method=self.name, extras=extras,
+            density=math.exp(-log_mean_scale), method=self.name, extras=extras, looming_std_per_s=std_total,
+            latency_s=self._filter.latency_s,
         )
