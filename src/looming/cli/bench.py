@@ -19,7 +19,7 @@ def bench(
     json_out: bool = typer.Option(False, "--json", help="Print the result as JSON on stdout instead of a table."),
     out: Optional[Path] = typer.Option(None, "--out", help="Write bench.json, bench.md and bench.png into this folder."),
     methods: Optional[str] = typer.Option(None, "--methods", help="Comma-separated methods, each optionally with options: horn:model=planar_roll (default: every available one)."),
-    conditions: Optional[str] = typer.Option(None, "--conditions", help="Comma-separated subset of standard,large_steps,noise_blur,roll,dynamic_texture,low_contrast,handheld,small_target."),
+    conditions: Optional[str] = typer.Option(None, "--conditions", help="Comma-separated subset of standard,large_steps,noise_blur,roll,dynamic_texture,low_contrast,handheld,small_target,handheld_real (as hard as real hand-held footage: 640 x 480, 96 px window, rolling shutter; ignores --textures, --slants, --end-mm)."),
     textures: Optional[str] = typer.Option(None, "--textures", help="Comma-separated textures (default gravel,blobs,D66)."),
     slants: Optional[str] = typer.Option(None, "--slants", help="Comma-separated slants in degrees (default 0,30,45)."),
     end_mm: Optional[float] = typer.Option(None, "--end-mm", help="Nearest range of the approach in mm (default 400)."),

@@ -1,4 +1,4 @@
-"""Benchmark: every looming method on the same rendered frames, under six conditions.
+"""Benchmark: every looming method on the same rendered frames, under nine conditions.
 
 Each sequence is a fixated approach rendered once, quantised to 8 bits
 like a camera's output, and fed to every method through
@@ -40,6 +40,7 @@ from ..synthetic.conditions import (
     CONDITIONS,
     BenchSequence,
     ConditionParams,
+    HandheldRealParams,
     bench_sequences,
     is_brodatz,
     redraw_discs,
@@ -103,8 +104,9 @@ class BenchConfig(ConditionParams):
 
 
 def quick_config(**overrides: Any) -> BenchConfig:
-    """A smaller run (two textures, two slants, 1000 to 700 mm): about 1.5 min on 2 busy cores."""
-    base = dict(textures=("gravel", "blobs"), slants_deg=(0.0, 45.0), end_mm=700.0)
+    """A smaller run (two textures, two slants, 1000 to 700 mm; ``handheld_real``: the approach
+    only, 60 frames): about 2 min on 2 busy cores."""
+    base = dict(textures=("gravel", "blobs"), slants_deg=(0.0, 45.0), end_mm=700.0, handheld_real=HandheldRealParams(n_frames=60, variants=("approach",)))
     base.update(overrides)
     return BenchConfig(**base)
 
@@ -151,18 +153,24 @@ class BenchResult:
 
 
 def run_sequence(seq: BenchSequence, method: str, cfg: BenchConfig) -> list[dict[str, Any]]:
-    """Feed ``seq`` to a fresh estimator of ``method``; one record per frame."""
-    est = LoomingEstimator(cfg.camera, cfg.window_px, method=method)
+    """Feed ``seq`` to a fresh estimator of ``method``; one record per frame.
+
+    The sequence's own camera and window where it has them (``handheld_real``), else the bench's."""
+    cam = seq.camera if seq.camera is not None else cfg.camera
+    window = seq.window_px if seq.window_px is not None else cfg.window_px
+    est = LoomingEstimator(cam, window, method=method)
     s_true = seq.log_scale_true
     recs = []
     for k, frame in enumerate(seq.frames):
         t0 = time.perf_counter()
-        # the surface does not turn: the "encoder" slant rate is 0 (as in the paper's translation runs)
+        # the surface does not turn: the "encoder" slant rate is 0 (as in the paper's translation runs);
+        # a hand-held clip has none (seq.slant_rate_rad_s None)
         fix = None if seq.fixation_xy is None else tuple(seq.fixation_xy[k])
-        e = est.update(frame, float(seq.t_s[k]), fixation_xy=fix, slant_rate_rad_s=0.0)
+        e = est.update(frame, float(seq.t_s[k]), fixation_xy=fix, slant_rate_rad_s=seq.slant_rate_rad_s)
         ms = (time.perf_counter() - t0) * 1e3
         valid = bool(e.valid)
-        rel = relative_error(e.looming_per_s, float(seq.looming_true_per_s[k])) if valid else math.nan
+        L_true = float(seq.looming_true_per_s[k])
+        rel = relative_error(e.looming_per_s, L_true) if valid and abs(L_true) >= seq.min_looming_per_s else math.nan
         mid = mid_error_1e4(e.log_scale_step, s_true[k]) if valid and k > 0 else math.nan
         recs.append({"k": k, "scored": k > 0, "valid": valid, "rel_err": rel, "mid_err_1e4": mid, "ms": ms, "reason": e.reason})
     return recs

@@ -5,11 +5,14 @@
 * :mod:`.render`: exact box-integral rendering of textured planes, camera effects;
 * :mod:`.cameras`: named cameras (``sharp``, today's; ``paper``, the paper's);
 * :mod:`.scenes`: the paper's fixated approach, a free (non-fixating) camera, two planes side by side;
+* :mod:`.handheld_real`: a clip as hard as real hand-held footage (rolling shutter, tremor,
+  several depths), written as a labelled sequence folder (``write_labelled_sequence``);
 * :mod:`.conditions`: the benchmark's conditions rendered from them.
 """
 
 from .cameras import CAMERAS, PAPER_CAMERA, camera_effects, camera_names
-from .render import CameraEffects, apply_effects, render_plane, to_uint8
+from .handheld_real import SEVEN_SCENES_CAMERA, HandheldRealParams, HandheldRealScene, write_labelled_sequence
+from .render import CameraEffects, PlaneLayer, RowPoses, apply_effects, render_layers, render_plane, to_uint8
 from .scenes import (
     DEFAULT_CAMERA,
     ApproachScene,
@@ -38,6 +41,13 @@ __all__ = [
     "apply_effects",
     "render_plane",
     "to_uint8",
+    "PlaneLayer",
+    "RowPoses",
+    "render_layers",
+    "SEVEN_SCENES_CAMERA",
+    "HandheldRealParams",
+    "HandheldRealScene",
+    "write_labelled_sequence",
     "DEFAULT_CAMERA",
     "ApproachScene",
     "FreeCameraFrame",

@@ -30,6 +30,20 @@ rendered once and quantised to 8 bits like a camera's output.  The conditions:
     in front of a farther background (another texture at 2.5 m that moves with
     the camera, so it does not loom); the approach stops before the disc fills
     90 % of the window.
+``handheld_real``
+    As hard as real hand-held footage (:mod:`looming.synthetic.handheld_real`):
+    the 7-Scenes camera (640 x 480, f = 526 px, 30 frames/s, 96 px window)
+    carried toward a scene (and, a second clip, away from it) with hand tremor
+    (5-11 deg/s rms, roll included) and lateral motion; a board (a chair back)
+    whose edge runs through its point's window with the floor 0.5-1 m behind, a
+    floor slanted 50-60 degrees and a wall; an exact rolling shutter (30 ms
+    readout), motion blur over a 1/60 s exposure, auto-exposure, vignetting,
+    noise, JPEG and the real clips' frame timing (jitter, repeated frames).  Every clip has
+    three points (board edge, floor, wall), each a sequence of its own here,
+    fed its true track; frames whose true looming is below 0.02/s in magnitude
+    are not scored (as on the real clips).  It ignores ``textures`` and
+    ``slants_deg``; its parameters are ``handheld_real``
+    (:class:`looming.synthetic.handheld_real.HandheldRealParams`).
 
 :func:`bench_sequences` renders the sequences of a :class:`ConditionParams`;
 :mod:`looming.evaluation.bench` runs every method over them.  Where a new
@@ -53,13 +67,24 @@ from ..core.geometry import (
     rotation_about_axis,
 )
 from ..core.results import LoomingError
+from .handheld_real import MIN_SCORED_LOOMING_PER_S, HandheldRealParams, HandheldRealScene, write_labelled_sequence
 from .render import CameraEffects, apply_effects, render_plane, to_uint8
 from .scenes import ApproachScene
 from .textures import Texture, brodatz_dir, draw_discs, make_blobs
 
-__all__ = ["CONDITIONS", "ConditionParams", "BenchSequence", "redraw_discs", "bench_sequences", "is_brodatz"]
+__all__ = [
+    "CONDITIONS",
+    "ConditionParams",
+    "BenchSequence",
+    "redraw_discs",
+    "bench_sequences",
+    "is_brodatz",
+    "HandheldRealParams",
+    "handheld_real_sequences",
+    "write_labelled_sequence",
+]
 
-CONDITIONS = ("standard", "large_steps", "noise_blur", "roll", "dynamic_texture", "low_contrast", "handheld", "small_target")
+CONDITIONS = ("standard", "large_steps", "noise_blur", "roll", "dynamic_texture", "low_contrast", "handheld", "small_target", "handheld_real")
 
 
 @dataclass(frozen=True)
@@ -112,6 +137,9 @@ class ConditionParams:
     background_mm : float
         ``small_target``: the background's range; it moves with the camera (its
         range stays), so it does not loom at all.
+    handheld_real : HandheldRealParams
+        ``handheld_real``: its clips (variants, frames, camera, tremor, rolling
+        shutter, exposure, ...), each checked there; ``seed`` draws them.
     seed : int
     camera, window_px, supersample, margin_px, tilt_deg, frame_period_s
         As for :class:`looming.synthetic.scenes.ApproachScene`.
@@ -137,6 +165,7 @@ class ConditionParams:
     target_fraction: float = 0.2
     background_texture: str = "brick"
     background_mm: float = 2500.0
+    handheld_real: HandheldRealParams = HandheldRealParams()
     seed: int = 0
     camera: Camera = Camera(512, 512, 800.0)
     window_px: int = 200
@@ -151,7 +180,7 @@ class ConditionParams:
             raise LoomingError(f"unknown condition {bad[0]!r}; choose from {', '.join(CONDITIONS)}")
         if not self.conditions:
             raise LoomingError("no condition to run")
-        if not self.textures and any(c != "dynamic_texture" for c in self.conditions):
+        if not self.textures and any(c not in ("dynamic_texture", "handheld_real") for c in self.conditions):
             raise LoomingError("no texture to run")
         if not self.slants_deg:
             raise LoomingError("no slant to run")
@@ -177,6 +206,8 @@ class ConditionParams:
             raise LoomingError(f"target_fraction must be in [0.01, 0.8], got {self.target_fraction}")
         if not self.background_mm > self.start_mm:
             raise LoomingError(f"background_mm must be beyond start_mm ({self.start_mm:g}), got {self.background_mm}")
+        if not isinstance(self.handheld_real, HandheldRealParams):
+            raise LoomingError(f"handheld_real must be HandheldRealParams, got {type(self.handheld_real).__name__}")
 
     def to_dict(self) -> dict[str, Any]:
         d = asdict(self)
@@ -192,7 +223,13 @@ class BenchSequence:
     ``frames`` are uint8 ``(H, W)`` images; ``range_mm``, ``t_s`` and
     ``looming_true_per_s`` (instantaneous, eq. 1) one per frame;
     ``fixation_xy`` the true image position of the fixated surface point per
-    frame where it moves (``handheld``), else None (the principal point).
+    frame where it moves (``handheld``, ``handheld_real``), else None (the
+    principal point).  ``camera`` and ``window_px`` are the sequence's own where
+    they differ from the bench's (``handheld_real``; None: the bench's);
+    ``min_looming_per_s``: frames whose true looming is below it in magnitude are
+    not scored for the relative error; ``slant_rate_rad_s``: the encoder's slant
+    rate the methods are given (0: the surface does not turn; None: none, the
+    methods read it from the image).
     """
 
     condition: str
@@ -203,6 +240,10 @@ class BenchSequence:
     looming_true_per_s: np.ndarray
     frames: list[np.ndarray] = field(repr=False)
     fixation_xy: np.ndarray | None = field(default=None, repr=False)  # (n, 2) the fixated point per frame (None: the principal point)
+    camera: Camera | None = None
+    window_px: int | None = None
+    min_looming_per_s: float = 0.0
+    slant_rate_rad_s: float | None = 0.0
 
     @property
     def log_scale_true(self) -> np.ndarray:
@@ -373,6 +414,26 @@ def bench_sequences(cfg: ConditionParams, skipped: list[str] | None = None) -> I
             if "small_target" in conds:
                 frames, n = _small_target(cfg, scene, tex_name)
                 yield BenchSequence("small_target", tex_name, float(slant), t[:n], r[:n], L[:n], frames)
+    if "handheld_real" in conds:
+        yield from handheld_real_sequences(cfg.handheld_real, cfg.seed)
+
+
+def handheld_real_sequences(params: HandheldRealParams | None = None, seed: int = 0) -> Iterator[BenchSequence]:
+    """The ``handheld_real`` condition: one clip per variant of ``params`` (drawn from ``seed``), each
+    rendered once; one sequence per labelled point (``texture`` names the variant and the point's
+    surface, ``slant_deg`` is its slant at the first frame), fed its true track, scored where the
+    true looming is at least 0.02/s in magnitude, with no encoder slant rate."""
+    params = params if params is not None else HandheldRealParams()
+    for variant in params.variants:
+        scene = HandheldRealScene(params, variant, seed)
+        frames = scene.rendered()
+        truth = scene.truth()
+        for track in truth.tracks:
+            yield BenchSequence(
+                "handheld_real", f"{variant}:{track.surface}", float(track.slant_deg[0]), truth.timestamps_s, track.range_m * 1000.0,
+                track.looming_per_s, frames, track.uv, camera=params.camera, window_px=params.window_px,
+                min_looming_per_s=MIN_SCORED_LOOMING_PER_S, slant_rate_rad_s=None,
+            )
 
 
 def _motion_blur(img: np.ndarray, dxy: np.ndarray) -> np.ndarray:

@@ -12,6 +12,12 @@ the sub-sampling of the box integral.
 Optional camera effects (defocus blur, gain/offset, Gaussian noise, quantisation
 to ``2**bits`` grey levels) are applied afterwards by :func:`apply_effects`;
 named cameras (today's sharp one, the paper's) are in :mod:`looming.synthetic.cameras`.
+
+:func:`render_layers` renders several textured planes at once, each optionally
+bounded to a rectangle of its texture coordinates, with occlusion (every
+sub-sample sees the nearest plane its ray meets), from one camera pose or from
+one pose per image row (:class:`RowPoses`: a rolling shutter, rendered exactly
+rather than warped afterwards).
 """
 
 from __future__ import annotations
@@ -25,7 +31,16 @@ from ..core.geometry import Camera, CameraPose, Plane, homography_image_from_pla
 from ..core.results import LoomingError
 from .textures import Texture
 
-__all__ = ["CameraEffects", "render_plane", "apply_effects", "texture_from_image_homography", "to_uint8"]
+__all__ = [
+    "CameraEffects",
+    "render_plane",
+    "apply_effects",
+    "texture_from_image_homography",
+    "to_uint8",
+    "PlaneLayer",
+    "RowPoses",
+    "render_layers",
+]
 
 _BORDER = {"reflect": cv2.BORDER_REFLECT, "wrap": cv2.BORDER_WRAP}
 
@@ -327,3 +342,307 @@ def apply_effects(img: np.ndarray, effects: CameraEffects, rng: np.random.Genera
 def to_uint8(img: np.ndarray) -> np.ndarray:
     """0..1 float image to uint8 (rounded, clipped)."""
     return np.clip(np.rint(np.asarray(img) * 255.0), 0, 255).astype(np.uint8)
+
+
+# --- several planes with occlusion, one pose per image row ------------------------------------
+
+
+@dataclass(frozen=True)
+class PlaneLayer:
+    """A textured plane for :func:`render_layers`, optionally bounded.
+
+    Attributes
+    ----------
+    texture : Texture
+        Printed on ``plane`` as :func:`render_plane` prints it (texture coordinate
+        ``(0, 0)`` mm, the plane's origin, at the texture's centre).
+    plane : Plane
+    bounds_mm : (s_min, s_max, t_min, t_max), optional
+        The plane exists only where its texture coordinates ``(s, t)`` (mm along
+        ``plane.u_axis`` and ``plane.v_axis`` from its origin) lie in this
+        rectangle; None: the whole plane.
+    """
+
+    texture: Texture
+    plane: Plane
+    bounds_mm: tuple[float, float, float, float] | None = None
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.texture, Texture):
+            raise LoomingError(f"plane layer: texture must be a Texture, got {type(self.texture).__name__}")
+        if not isinstance(self.plane, Plane):
+            raise LoomingError(f"plane layer: plane must be a Plane, got {type(self.plane).__name__}")
+        b = self.bounds_mm
+        if b is not None:
+            try:
+                b = tuple(float(v) for v in b)
+            except (TypeError, ValueError):
+                raise LoomingError(f"plane layer: bounds_mm must be (s_min, s_max, t_min, t_max), got {self.bounds_mm!r}") from None
+            if len(b) != 4 or not all(np.isfinite(b)) or not (b[0] < b[1] and b[2] < b[3]):
+                raise LoomingError(f"plane layer: bounds_mm must be finite (s_min, s_max, t_min, t_max) with min < max, got {self.bounds_mm!r}")
+            object.__setattr__(self, "bounds_mm", b)
+
+
+@dataclass(frozen=True)
+class RowPoses:
+    """One camera pose per image row: row ``r`` of the image is seen from pose ``r`` (a rolling shutter).
+
+    ``R_cam_from_world`` is ``(n, 3, 3)`` and ``center_world`` ``(n, 3)``, ``n`` the
+    camera's height; each pair means what :class:`CameraPose` means.
+    """
+
+    R_cam_from_world: np.ndarray
+    center_world: np.ndarray
+
+    def __post_init__(self) -> None:
+        R = np.asarray(self.R_cam_from_world, dtype=float)
+        c = np.asarray(self.center_world, dtype=float)
+        if R.ndim != 3 or R.shape[1:] != (3, 3) or c.shape != (R.shape[0], 3) or R.shape[0] < 1:
+            raise LoomingError(f"row poses: R_cam_from_world must be (n, 3, 3) and center_world (n, 3), got {R.shape} and {c.shape}")
+        if not (np.all(np.isfinite(R)) and np.all(np.isfinite(c))):
+            raise LoomingError("row poses must be finite")
+        if not np.allclose(R @ np.swapaxes(R, 1, 2), np.eye(3), atol=1e-9):
+            raise LoomingError("row poses: every R_cam_from_world must be a rotation matrix")
+        object.__setattr__(self, "R_cam_from_world", R)
+        object.__setattr__(self, "center_world", c)
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.R_cam_from_world.shape[0])
+
+    def pose(self, row: int) -> CameraPose:
+        """The pose of image row ``row``."""
+        return CameraPose(R_cam_from_world=self.R_cam_from_world[row], center_world=self.center_world[row])
+
+    @staticmethod
+    def constant(pose: CameraPose, n_rows: int) -> "RowPoses":
+        """The same pose for every row (a global shutter)."""
+        return RowPoses(np.repeat(pose.R_cam_from_world[None], n_rows, axis=0), np.repeat(pose.center_world[None], n_rows, axis=0))
+
+
+def render_layers(
+    camera: Camera,
+    layers: "list[PlaneLayer] | tuple[PlaneLayer, ...]",
+    pose: "CameraPose | RowPoses | None" = None,
+    supersample: int = 4,
+    roi: tuple[int, int, int, int] | None = None,
+    background: float = 0.5,
+    sample_offset_px: tuple[float, float] = (0.0, 0.0),
+) -> np.ndarray:
+    """Render textured planes with occlusion, as seen by ``camera`` from ``pose``.
+
+    Each pixel is the box integral, over its square, of the scene: every one of
+    its ``supersample x supersample`` sub-samples reads the texture (bilinear on
+    the mip level matching its footprint, trilinear between levels, as
+    :func:`render_plane`) of the nearest layer its ray meets in front of the
+    camera within that layer's bounds, or ``background`` where it meets none.
+    Bounded layers are so anti-aliased at their edges as the texture is.
+
+    Parameters
+    ----------
+    camera : Camera
+    layers : sequence of PlaneLayer
+    pose : CameraPose or RowPoses, optional
+        One pose (identity when None), or one per image row (``camera.height`` of
+        them): the pixels of row ``r`` are seen from pose ``r``, exactly.
+    supersample : int
+        Sub-samples per pixel side (>= 1).
+    roi : (x0, y0, x1, y1), optional
+        Render only this rectangle; the rest is ``background``.
+    background : float
+    sample_offset_px : (float, float)
+        Shift of every sub-sample from its place in the pixel (pixels, within
+        +-0.5): several renders at jittered offsets, averaged, integrate over the
+        pixel (and, each at its own time, over the exposure: motion blur).
+
+    Returns
+    -------
+    ndarray, float32 (height, width).
+    """
+    try:
+        ox, oy = (float(v) for v in sample_offset_px)
+    except (TypeError, ValueError):
+        raise LoomingError(f"sample_offset_px must be two numbers, got {sample_offset_px!r}") from None
+    if not (abs(ox) <= 0.5 and abs(oy) <= 0.5):
+        raise LoomingError(f"sample_offset_px must lie within +-0.5 px, got {sample_offset_px!r}")
+    if not isinstance(supersample, (int, np.integer)) or isinstance(supersample, bool) or supersample < 1:
+        raise LoomingError(f"supersample must be an integer >= 1, got {supersample!r}")
+    layers = list(layers)
+    if not layers or not all(isinstance(q, PlaneLayer) for q in layers):
+        raise LoomingError("render_layers needs at least one PlaneLayer (and only PlaneLayers)")
+    if pose is None:
+        pose = CameraPose()
+    if isinstance(pose, RowPoses):
+        if pose.n_rows != camera.height:
+            raise LoomingError(f"row poses: one per image row needed ({camera.height}), got {pose.n_rows}")
+        R_rows, c_rows = pose.R_cam_from_world, pose.center_world
+    elif isinstance(pose, CameraPose):
+        R_rows, c_rows = pose.R_cam_from_world[None], pose.center_world[None]
+    else:
+        raise LoomingError(f"pose must be a CameraPose or RowPoses, got {type(pose).__name__}")
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, camera.width, camera.height)
+    x0, y0 = max(0, int(x0)), max(0, int(y0))
+    x1, y1 = min(camera.width, int(x1)), min(camera.height, int(y1))
+    out = np.full(camera.shape, background, dtype=np.float32)
+    if x1 <= x0 or y1 <= y0:
+        return out
+    s = int(supersample)
+    f = float(camera.focal_px)
+    sub = (np.arange(s) + 0.5) / s - 0.5
+    dx = ((np.arange(x0, x1)[:, None] + (sub + ox)[None, :]).reshape(-1) - camera.cx) / f  # (W s,) normalised ray x
+    w = x1 - x0
+    per_row = R_rows.shape[0] > 1
+    rows_R = R_rows[y0:y1] if per_row else R_rows
+    rows_c = c_rows[y0:y1] if per_row else c_rows
+    # per layer and row: the plane in the camera frame (normal n, origin o, axes u, v) and n.o, u.o, v.o
+    geo = []
+    for q in layers:
+        n_c = rows_R @ q.plane.normal  # (rows, 3)
+        u_c = rows_R @ q.plane.u_axis
+        v_c = rows_R @ q.plane.v_axis
+        o_c = np.einsum("rij,rj->ri", rows_R, q.plane.origin[None, :] - rows_c)
+        geo.append((n_c, u_c, v_c, np.sum(n_c * o_c, axis=1), np.sum(u_c * o_c, axis=1), np.sum(v_c * o_c, axis=1)))
+    band = max(1, _BAND_SUBSAMPLES // (s * s * w))
+    dx32 = dx.astype(np.float32)
+    boxes = [_layer_box(camera, q, rows_R, rows_c, x0, y0) for q in layers]
+    for r0 in range(0, y1 - y0, band):
+        r1 = min(y1 - y0, r0 + band)
+        nb = r1 - r0
+        dy = ((np.arange(y0 + r0, y0 + r1)[:, None] + (sub + oy)[None, :]).reshape(-1) - camera.cy) / f  # (nb s,)
+        # which row's pose each sub-sample row uses
+        ridx = np.repeat(np.arange(r0, r1), s) if per_row else np.zeros(nb * s, dtype=int)
+        # The depth test in float32 (which plane is nearest; the texture coordinates of the chosen
+        # plane are computed again in float64 below).
+        best_z = np.full((nb * s, w * s), np.inf, dtype=np.float32)
+        best_k = np.full((nb * s, w * s), -1, dtype=np.int16)
+        for k, (q, (n_c, u_c, v_c, num, uo, vo)) in enumerate(zip(layers, geo)):
+            # the sub-block of this band the layer can cover (its projected bounding box; all of it if unbounded)
+            bx = boxes[k][r0:r1]
+            if not np.any(bx[:, 0] < bx[:, 1]):
+                continue
+            c0, c1 = int(bx[:, 0].min()) * s, int(bx[:, 1].max()) * s
+            live = np.nonzero(bx[:, 0] < bx[:, 1])[0]
+            a0, a1 = int(live[0]) * s, (int(live[-1]) + 1) * s
+            rid = ridx[a0:a1]
+            ddx = dx32[None, c0:c1]
+            ddy = dy[a0:a1]
+            nr = n_c[rid]
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                den = nr[:, 0:1].astype(np.float32) * ddx
+                den += (nr[:, 1] * ddy + nr[:, 2]).astype(np.float32)[:, None]
+                z = np.divide(num[rid].astype(np.float32)[:, None], den, out=den)
+                bz = best_z[a0:a1, c0:c1]
+                hit = z > 0  # NaN and -inf (no hit) fail; +inf (grazing) is beaten by any finite hit
+                hit &= z < bz
+                if q.bounds_mm is not None:
+                    s0, s1, t0, t1 = q.bounds_mm
+                    for ax, off, lo, hi in ((u_c, uo, s0, s1), (v_c, vo, t0, t1)):
+                        ar = ax[rid]
+                        c = ar[:, 0:1].astype(np.float32) * ddx
+                        c += (ar[:, 1] * ddy + ar[:, 2]).astype(np.float32)[:, None]
+                        c *= z
+                        c -= off[rid].astype(np.float32)[:, None]
+                        hit &= c >= lo
+                        hit &= c <= hi
+            np.copyto(bz, z, where=hit)
+            np.copyto(best_k[a0:a1, c0:c1], np.int16(k), where=hit)
+        acc = np.full(best_k.shape, np.float32(background), dtype=np.float32)
+        for k, (q, (n_c, u_c, v_c, num, uo, vo)) in enumerate(zip(layers, geo)):
+            mine = best_k == k
+            rows_any = np.nonzero(mine.any(axis=1))[0]
+            if rows_any.size == 0:
+                continue
+            cols_any = np.nonzero(mine.any(axis=0))[0]
+            a0, a1, c0, c1 = int(rows_any[0]), int(rows_any[-1]) + 1, int(cols_any[0]), int(cols_any[-1]) + 1
+            rid = ridx[a0:a1]
+            ddx = dx[None, c0:c1]
+            ddy = dy[a0:a1]
+            nr, ur, vr = n_c[rid], u_c[rid], v_c[rid]
+            # the chosen plane's texture coordinates, in float64, on the sub-block where it is seen
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                den = nr[:, 0:1] * ddx + (nr[:, 1] * ddy + nr[:, 2])[:, None]
+                z = num[rid][:, None] / den
+                th, tw = q.texture.image.shape
+                m = q.texture.mm_per_px
+                U = ur[:, 0:1] * ddx + (ur[:, 1] * ddy + ur[:, 2])[:, None]
+                U *= z
+                U -= uo[rid][:, None]
+                U /= m
+                U += (tw - 1) / 2.0
+                V = vr[:, 0:1] * ddx + (vr[:, 1] * ddy + vr[:, 2])[:, None]
+                V *= z
+                V -= vo[rid][:, None]
+                V /= m
+                V += (th - 1) / 2.0
+                # footprint of a sub-sample in texels: the surface area a pixel sees is z^2 / (f^2 |n.d|), d = (dx, dy, 1)
+                footprint = np.abs(z) / (f * m * s * np.sqrt(np.abs(den)))
+            sub_mine = mine[a0:a1, c0:c1]
+            others = ~sub_mine  # sub-samples that see another plane (or none): any finite coordinate will do
+            U[others], V[others], footprint[others] = 0.0, 0.0, 1.0
+            sample = _sample_grid(_pyramid(q.texture), _BORDER[q.texture.border], U, V, footprint, sub_mine)
+            np.copyto(acc[a0:a1, c0:c1], sample, where=sub_mine)
+        out[y0 + r0 : y0 + r1, x0:x1] = _block_mean(acc, nb, s, w)
+    return out
+
+
+def _layer_box(camera: Camera, layer: PlaneLayer, rows_R: np.ndarray, rows_c: np.ndarray, x0: int, y0: int) -> np.ndarray:
+    """Per row of the rendered rectangle, the columns ``[c0, c1)`` (relative to ``x0``) a bounded layer
+    may cover: the bounding box of its corners projected with every row's pose, widened by 2 px
+    (conservative; the whole row for an unbounded layer or a rectangle reaching behind the camera)."""
+    n_rows = rows_R.shape[0]
+    if layer.bounds_mm is None:
+        return _full_box(n_rows, camera.height)
+    s0, s1, t0, t1 = layer.bounds_mm
+    P = layer.plane
+    corners = np.array([P.origin + a * P.u_axis + b * P.v_axis for a in (s0, s1) for b in (t0, t1)])  # (4, 3)
+    X = np.einsum("rij,rkj->rki", rows_R, corners[None, :, :] - rows_c[:, None, :])  # (rows, 4, 3)
+    if np.any(X[..., 2] <= 1e-9):
+        return _full_box(n_rows, camera.height)
+    u = camera.focal_px * X[..., 0] / X[..., 2] + camera.cx
+    v = camera.focal_px * X[..., 1] / X[..., 2] + camera.cy
+    if n_rows == 1:  # one pose: the same box for every row
+        u_lo, u_hi, v_lo, v_hi = u.min(), u.max(), v.min(), v.max()
+        rows = np.arange(y0, y0 + camera.height)  # (more rows than needed; sliced by the caller)
+        inside = (rows >= v_lo - 2) & (rows <= v_hi + 2)
+        box = np.zeros((rows.size, 2), dtype=np.int64)
+        box[inside] = [max(0, int(np.floor(u_lo - 2)) - x0), max(0, int(np.ceil(u_hi + 3)) - x0)]
+        return box
+    rows = np.arange(y0, y0 + n_rows)
+    u_lo, u_hi = u.min(axis=1), u.max(axis=1)
+    v_lo, v_hi = v.min(axis=1), v.max(axis=1)
+    # a row may be covered if its own pose's box holds it (widened by the neighbouring rows' boxes)
+    inside = (rows >= v_lo - 2) & (rows <= v_hi + 2)
+    box = np.zeros((n_rows, 2), dtype=np.int64)
+    lo = np.maximum(0, np.floor(np.minimum(u_lo, np.roll(u_lo, 1)) - 2).astype(np.int64) - x0)
+    hi = np.maximum(0, np.ceil(np.maximum(u_hi, np.roll(u_hi, 1)) + 3).astype(np.int64) - x0)
+    box[inside, 0], box[inside, 1] = lo[inside], hi[inside]
+    return box
+
+
+def _full_box(n_rows: int, height: int) -> np.ndarray:
+    box = np.zeros((max(n_rows, height), 2), dtype=np.int64)
+    box[:, 1] = 1 << 30
+    return box
+
+
+def _sample_grid(levels: list[np.ndarray], border: int, U: np.ndarray, V: np.ndarray, footprint: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """The texture at the sub-samples ``(U, V)`` (2-D, level-0 texels) whose footprints are ``footprint``
+    texels: level 0 (bilinear) where magnified, else trilinear between the two mip levels of the
+    footprint (as :func:`_sample`); only the sub-samples in ``mask`` need be right."""
+    fp = footprint[mask]
+    if not fp.size or float(fp.max()) < 1.0 - 1e-9:
+        # magnified wherever it is seen: level 0 with weight 1 (what the blend gives)
+        return cv2.remap(levels[0], _texel_map(U, 1.0), _texel_map(V, 1.0), interpolation=cv2.INTER_LINEAR, borderMode=border)
+    lod = np.clip(np.log2(np.maximum(footprint, 1e-12)), 0.0, len(levels) - 1)
+    lo = np.floor(lod).astype(int)
+    frac = (lod - lo).astype(np.float32)
+    lo_m = lo[mask]
+    out = np.zeros(U.shape, np.float32)
+    for k in range(int(lo_m.min()), int(min(lo_m.max() + 1, len(levels) - 1)) + 1):
+        wk = np.where(lo == k, 1.0 - frac, 0.0) + np.where(lo == k - 1, frac, 0.0)
+        if not np.any(wk[mask] > 0):
+            continue
+        scale = 2.0**k
+        sample = cv2.remap(levels[k], _texel_map(U, scale), _texel_map(V, scale), interpolation=cv2.INTER_LINEAR, borderMode=border)
+        out += wk.astype(np.float32, copy=False) * sample
+    return out
