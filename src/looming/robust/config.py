@@ -167,10 +167,13 @@ class RobustConfig:
         min_contrast``.
     direct_below_px : int
         The direct refinement runs for windows smaller than this: every window
-        but the 200 px default, where the spectrum alone is accurate on rendered
-        textures and the method keeps within 1.5 ms a frame (on KITTI's lead car
-        the refinement takes the error from 14.8 to 7.0 % at 64 px and from 22.5
-        to 11.9 % at 128 px with the true track, tracked from 12.9 to 8.7 % at 160 px).
+        but the 200 px default (on KITTI's lead car the refinement took the error
+        from 14.8 to 7.0 % at 64 px and from 22.5 to 11.9 % at 128 px with the
+        true track).  At 200 px the spectrum alone is accurate on the rendered
+        suite, and the refinement would follow a background that fills most of
+        the window (the bench's small target: 12-39 % low with it, 1-14 %
+        without); ``direct_below_px=256`` turns it on there (the rendered
+        suite's translation rows 0.0-0.5 % instead of 0.4-1.5 %).
     direct_refine : bool
         Refine each match's log scale by a photometric affine alignment of the
         keyframe's window onto the frame, started from the spectral match
@@ -225,9 +228,14 @@ class RobustConfig:
     direct_noise, spectral_noise : float
         Standard deviation of one log range ratio measured by the direct
         refinement, or by the spectrum alone, for the filter.
-    max_valid_std_per_s : float
+    max_valid_std_per_s, max_valid_rel_std : float
         No estimate is given until the filter's standard error of the looming
-        is below this (1/s): no start-up transient.
+        is below the larger of this (1/s) and ``max_valid_rel_std`` times the
+        looming: no start-up transient (the first frames of a run at 30 Hz say
+        little: a rendered zoom read 34 % high at its second frame).
+    foreshortening_memory_s : float
+        Learn the change of foreshortening from the run (:meth:`RobustMethod._foreshortening`)
+        with this time constant (s); 0: not.
     fuse_spectral : bool
         Where the direct refinement is used, the spectrum's own log scale of the
         same pair is fused too (with ``spectral_noise``): its errors come from
@@ -304,9 +312,12 @@ class RobustConfig:
     switch_rate_per_s: float = 0.2
     direct_noise: float = 0.003
     spectral_noise: float = 0.01
-    max_valid_std_per_s: float = 0.1
+    max_valid_std_per_s: float = 0.03
+    max_valid_rel_std: float = 0.5
     ambiguity_memory_s: float = 0.3
     fuse_spectral: bool = True
+    foreshortening_memory_s: float = 0.0
+    foreshortening_smooth: bool = False
     gyro_min_translation_px: float = 0.75
     gyro_noise: float = 0.01
 
@@ -320,10 +331,10 @@ class RobustConfig:
             "direct_max_px": (8, 100000), "direct_iterations": (1, 100), "direct_blur_px": (0.0, 20.0), "direct_tukey": (1.0, 100.0),
             "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "direct_min_kept": (0.0, 1.0), "direct_max_pixels": (64, 10**7),
             "direct_below_px": (0, 100000), "direct_huber_iterations": (0, 100),
-            "process_noise": (1e-4, 100.0), "steady_process_noise": (0.0, 100.0), "switch_rate_per_s": (0.0, 1e3), "direct_noise": (1e-6, 1.0), "spectral_noise": (1e-6, 1.0), "max_valid_std_per_s": (1e-4, 1e3),
-            "ambiguity_memory_s": (0.0, 1e3), "gyro_min_translation_px": (0.0, 1e4), "gyro_noise": (1e-6, 1.0),
+            "process_noise": (1e-4, 100.0), "steady_process_noise": (0.0, 100.0), "switch_rate_per_s": (0.0, 1e3), "direct_noise": (1e-6, 1.0), "spectral_noise": (1e-6, 1.0), "max_valid_std_per_s": (1e-4, 1e3), "max_valid_rel_std": (0.0, 1e3),
+            "ambiguity_memory_s": (0.0, 1e3), "gyro_min_translation_px": (0.0, 1e4), "foreshortening_memory_s": (0.0, 1e4), "gyro_noise": (1e-6, 1.0),
         })
-        for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur", "fuse_spectral"):
+        for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur", "fuse_spectral", "foreshortening_smooth"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise LoomingError(f"{name} must be True or False, got {getattr(self, name)!r}")
         tol = self.direct_tolerance

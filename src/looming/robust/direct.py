@@ -202,7 +202,7 @@ def _grid_ij(g: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[float, float, float, float],
-           w_start: np.ndarray, cfg: RobustConfig) -> tuple[tuple[float, float, float, float], tuple[float, float], np.ndarray, np.ndarray] | None:
+           w_start: np.ndarray, cfg: RobustConfig, keep_start: bool = False) -> tuple[tuple[float, float, float, float], tuple[float, float], np.ndarray, np.ndarray] | None:
     """Inverse compositional Gauss-Newton from ``A``: the warp ``(A, t)``, the warped image and the
     last robust weights; ``w_start`` weights the Huber iterations."""
     T = tpl.tv
@@ -217,7 +217,7 @@ def _align(tpl: DirectTemplate, img: np.ndarray, px: float, py: float, A: tuple[
         iw = _warp(img, px, py, (a11, a12, a21, a22), (tx, ty), g, tpl.sel)
         if iw is None:
             return None
-        base = w_start if it < cfg.direct_huber_iterations else w0
+        base = w_start if (it < cfg.direct_huber_iterations or keep_start) else w0
         wr = base if it == 0 else base * rw
         sw = float(wr.sum())
         mi, mt = float(wr @ iw) / sw, float(wr @ T) / sw
@@ -300,8 +300,10 @@ def direct_log_scale(
     centre = r2 <= sig_c * sig_c
     wc = tpl.w0[centre]
     fit = None
-    for w_start in (tpl.w0, tpl.w0 * np.exp(-0.5 * r2 / (sig_c * sig_c)).astype(np.float32)):
-        fit = _align(tpl, img, px, py, A0, w_start, cfg)
+    for retry, w_start in enumerate((tpl.w0, tpl.w0 * np.exp(-0.5 * r2 / (sig_c * sig_c)).astype(np.float32))):
+        # the retry keeps its weights on the centre to the end: else the background, once the Huber
+        # iterations are over, pulls the fit back off the small surface at the fixation point
+        fit = _align(tpl, img, px, py, A0, w_start, cfg, keep_start=retry == 1)
         if fit is None:
             return _out(math.nan, math.nan, None, return_affine)
         if float(wc @ fit[3][centre]) >= 0.5 * float(wc.sum()):

@@ -144,6 +144,7 @@ class RobustMethod:
         cfg = self.config
         self._filter_config = FilterConfig(process_noise=cfg.process_noise, steady_process_noise=cfg.steady_process_noise,
                                            switch_rate_per_s=cfg.switch_rate_per_s, max_valid_std_per_s=cfg.max_valid_std_per_s,
+                                           max_valid_rel_std=cfg.max_valid_rel_std,
                                            max_clones=max(cfg.max_keyframes, 1) + 1)
         self.reset()
 
@@ -164,6 +165,9 @@ class RobustMethod:
         self._n_frames = 0
         self._cam_R: np.ndarray | None = None  # the camera's orientation from the gyro, relative to the run's start
         self._last_gyro: np.ndarray | None = None
+        self._fc_S = np.zeros((3, 3))  # running second moments of (strain p, strain q, innovation)
+        self._fc_n = 0.0
+        self._fc_c = (0.0, 0.0)  # the foreshortening correction in use
 
     # -- slant ---------------------------------------------------------------
     def _fused_slant(self, t_s: float, slant_rad: float, motion_slant_rad: float, rate: float | None) -> float:
@@ -424,6 +428,46 @@ class RobustMethod:
         return _Measurement(key, m, spec, ell, sigma, direct, gyro_weight, (strain[0] / x, strain[1] / x), rr, spectral_log_scale, direct_corr,
                             slant_seen)
 
+    def _foreshortening(self, meas: list[_Measurement], t_s: float) -> list[_Measurement]:
+        """The measurements with the change of foreshortening taken out, as far as the run has shown it.
+
+        The mean scale of a slanted patch is biased by ``p cos 2 tau + q sin 2 tau`` (``(p, q)`` the
+        pair's anisotropic strain, ``tau`` the surface's tilt; Cipolla and Blake 1992), while the range
+        changes smoothly: so the part of the filter's innovations that follows the strain's frame-to-frame
+        changes gives ``c = (cos 2 tau, sin 2 tau)``.  A running least-squares fit of the innovations on
+        the strain (time constant ``foreshortening_memory_s``) estimates ``c``; it is used shrunk by its
+        evidence, ``z^2 / (z^2 + 9)`` with ``z`` its t-statistic, and clipped to ``|c| <= 1``."""
+        cfg = self.config
+        dt = t_s - (self._last_t if self._last_t is not None else t_s)
+        lam = math.exp(-max(dt, 0.0) / cfg.foreshortening_memory_s)
+        S = self._fc_S * lam
+        n = self._fc_n * lam
+        for q in meas:
+            pred = self._filter.predicted_log_range(q.key.ref_id, t_s)
+            if not math.isfinite(pred):
+                continue
+            x = t_s - q.key.t_s
+            a = np.array([q.strain_rate[0] * x, q.strain_rate[1] * x, q.ell - pred])
+            S = S + np.outer(a, a)
+            n += 1.0
+        self._fc_S, self._fc_n = S, n
+        A, b = S[:2, :2], S[:2, 2]
+        det = float(np.linalg.det(A))
+        if n < 6 or not det > 1e-18:
+            return meas
+        c = np.linalg.solve(A, b)
+        res = max(float(S[2, 2] - b @ c), 0.0) / max(n - 2.0, 1.0)
+        se2 = res * np.diag(np.linalg.inv(A))
+        z2 = float(c @ c) / max(float(se2.mean()), 1e-30)
+        g = z2 / (z2 + 9.0)
+        norm = float(np.hypot(*c))
+        cu = g * (c / norm if norm > 1.0 else c)
+        self._fc_c = (float(cu[0]), float(cu[1]))
+        if cfg.foreshortening_smooth and self._strain_mean is not None:
+            sm = self._strain_mean
+            return [replace(q, ell=q.ell - (cu[0] * sm[0] + cu[1] * sm[1]) * (t_s - q.key.t_s)) for q in meas]
+        return [replace(q, ell=q.ell - (cu[0] * q.strain_rate[0] + cu[1] * q.strain_rate[1]) * (t_s - q.key.t_s)) for q in meas]
+
     # -- keyframes -----------------------------------------------------------
     def _new_keyframe(self, gray: np.ndarray, fixation_xy: tuple[float, float], t_s: float, log_mean_scale: float,
                       n_frames: int, plain: list[LogPolarSpectrum | None] | None = None) -> None:
@@ -540,6 +584,9 @@ class RobustMethod:
         m, spec = best.match, best.spec
         x = t_s - newest.t_s
         # 2. the filter
+        learn = cfg.foreshortening_memory_s > 0 and rate is None and angular_velocity_rad_s is None
+        if learn:
+            meas = self._foreshortening(meas, t_s)
         for q in meas:
             self._filter.measure(q.key.ref_id, q.ell, q.sigma)
             if self.config.fuse_spectral and q.direct:
@@ -561,15 +608,20 @@ class RobustMethod:
         log_mean_scale = newest.log_mean_scale + m.log_scale
         self._frames_since_key += 1
         self._n_frames += 1
-        rr = best.range_
+        # the slant from motion (a turning surface, encoder rate given) over the longest baseline: the most turn
+        rr = max(meas, key=lambda q: t_s - q.key.t_s).range_ if math.isfinite(best.range_.motion_slant_rad) or rate is not None else best.range_
+        if not math.isfinite(rr.motion_slant_rad):
+            rr = best.range_
         tilt = rr.tilt_rad
         # 3. renew the keyframe when due; measure the perspective slant against the old one then
         txy = (math.nan, math.nan)
         renew = self._renew_due(t_s, m.corr)
-        periodic = cfg.perspective_slant_every > 0 and self._frames_since_key % cfg.perspective_slant_every == 0
         early = sum(1 for q in self._tan_xy if math.isfinite(q[0])) < 3
-        if self._persp and newest.sub_specs and not math.isfinite(rr.motion_slant_rad) and (renew or early or periodic):
-            txy = perspective_tan_slant(list(newest.sub_specs), gray, fixation_xy, self.window_px, cfg, m.log_scale, self.camera.focal_px)
+        # against the oldest live keyframe: the longest baseline, the most magnification to see the gradient in
+        oldest = max(meas, key=lambda q: t_s - q.key.t_s)
+        if self._persp and oldest.key.sub_specs and not math.isfinite(rr.motion_slant_rad) and (renew or early):
+            txy = perspective_tan_slant(list(oldest.key.sub_specs), gray, fixation_xy, self.window_px, cfg, oldest.match.log_scale,
+                                        self.camera.focal_px)
             if math.isfinite(txy[0]) or renew:
                 self._tan_xy.append(txy)
                 self._persp_cache = None
@@ -593,7 +645,7 @@ class RobustMethod:
         })
         if not self._filter.supported:
             return LoomingEstimate.invalid(
-                t_s, f"the fit is not yet supported (standard error {std:.3f}/s > {cfg.max_valid_std_per_s:g}/s)", self.name,
+                t_s, f"the fit is not yet supported (standard error {std:.3f}/s > {max(cfg.max_valid_std_per_s, cfg.max_valid_rel_std * abs(L)):.3f}/s)", self.name,
                 slant_rad=slant, tilt_rad=tilt, density=math.exp(-log_mean_scale), extras=extras)
         return LoomingEstimate(
             t_s=t_s, looming_per_s=L, slant_rad=slant, tilt_rad=tilt, valid=True, confidence=self._confidence(m, spec),

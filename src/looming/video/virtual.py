@@ -31,6 +31,7 @@ from typing import Callable
 
 import cv2
 import numpy as np
+from scipy import ndimage
 
 from ..core.geometry import Camera, rotation_fixating
 from ..core.results import LoomingError
@@ -278,7 +279,7 @@ class VirtualFixation:
         corners = np.array([[fx - half, fy - half], [fx + half, fy - half], [fx + half, fy + half], [fx - half, fy + half]])
         return np.concatenate([corners[i] + t * (corners[(i + 1) % 4] - corners[i]) for i in range(4)])
 
-    def render(self, gray_region: Callable[[int, int, int, int], np.ndarray], interpolation: int = cv2.INTER_CUBIC) -> np.ndarray:
+    def render(self, gray_region: Callable[[int, int, int, int], np.ndarray], interpolation: int | str = "spline") -> np.ndarray:
         """The crop of the virtual view (float32, ``crop_px`` square).
 
         ``gray_region(x0, y0, x1, y1)`` returns the float grey of that
@@ -286,6 +287,14 @@ class VirtualFixation:
         crop comes from (plus the interpolation's reach) is asked for.
         Pixels of the crop whose source lies outside the frame mirror it
         (BORDER_REFLECT_101), as a warp of the whole frame would.
+
+        ``interpolation`` is ``"spline"`` (cubic B-spline, the default) or an
+        OpenCV flag.  The spline because the view's sub-pixel phase changes from
+        frame to frame as the tracked point moves, and OpenCV's bicubic kernel
+        moves content by up to 1.36 times the intended amount near whole-pixel
+        phases: on a rendered 30 frames/s zoom seen through this view the
+        robust method read the first frames up to 34 % high with it (2.4 %
+        with the spline).
         """
         cal = self.calibration
         s = self.crop_camera.width
@@ -304,6 +313,24 @@ class VirtualFixation:
             if bx1 - bx0 >= 8 and by1 - by0 >= 8:  # else (the crop comes from outside): mirror the whole frame
                 x0, y0, x1, y1 = bx0, by0, bx1, by1
         region = np.ascontiguousarray(gray_region(x0, y0, x1, y1), dtype=np.float32)
+        if isinstance(interpolation, str):
+            if interpolation != "spline":
+                raise ValueError(f"interpolation must be 'spline' or an OpenCV flag, got {interpolation!r}")
+            if maps is None:
+                ii = np.arange(s, dtype=np.float64)
+                gx, gy = np.meshgrid(ii, ii)
+                p = np.linalg.inv(self.homography) @ np.stack([gx.ravel(), gy.ravel(), np.ones(s * s)])
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    mx, my = p[0] / p[2] - x0, p[1] / p[2] - y0
+            else:
+                mx, my = (maps[0] - np.float32(x0)).ravel(), (maps[1] - np.float32(y0)).ravel()
+            bad = ~(np.isfinite(mx) & np.isfinite(my))
+            if bad.any():
+                mx, my = np.where(bad, 0.0, mx), np.where(bad, 0.0, my)
+            coef = ndimage.spline_filter(region, order=3, mode="mirror", output=np.float32)
+            # mirror about the edge pixel (OpenCV's BORDER_REFLECT_101) for sources outside the region
+            out = ndimage.map_coordinates(coef, [my, mx], order=3, prefilter=False, mode="mirror")
+            return out.reshape(s, s).astype(np.float32, copy=False)
         if maps is None:
             T = np.array([[1.0, 0.0, x0], [0.0, 1.0, y0], [0.0, 0.0, 1.0]])  # region pixel -> source pixel
             return cv2.warpPerspective(region, self.homography @ T, (s, s), flags=interpolation, borderMode=cv2.BORDER_REFLECT_101)
