@@ -40,8 +40,10 @@ and the machine's load), then prints a markdown summary.  The sections:
     the closed-loop figures and the benchmark table
     (``benchmarks/sim_benchmark.py``; ``--sim-episodes`` per row).
 ``real``
-    ``looming evaluate`` on ``../shared/data/real/kitti_leadcar`` (every method,
-    both modes, 64 px window), its summary figure and one point's plot.
+    ``looming evaluate`` on every sequence of ``../shared/data/real/`` (each with
+    its own window from its truth.json; every method but ``paper``, both modes),
+    a figure per sequence (``real_<sequence>.png``) and KITTI's point 1 with the
+    true track (``real_kitti_point1_given.png``).
 """
 
 from __future__ import annotations
@@ -265,22 +267,39 @@ def sim_section(episodes: int) -> dict:
             "rows": rows, "table": sb.markdown(rows)}
 
 
+def _shrink_png(src: Path, dst: Path) -> None:
+    """``src`` written to ``dst`` with a 128-colour palette (the dense per-sequence figures: a third of the bytes)."""
+    from PIL import Image
+
+    with Image.open(src) as im:
+        im.convert("RGB").quantize(colors=128, method=Image.Quantize.MEDIANCUT).save(dst, optimize=True)
+
+
 def real_section() -> dict:
-    """``looming evaluate`` on the KITTI lead car, every method, both modes, 64 px (the issue's command)."""
-    from looming.evaluation.figures import plot_real_points, plot_real_summary
+    """``looming evaluate`` on every shared real sequence (each with its own window from its truth.json),
+    every method but the paper's, both modes: a figure per sequence, and the KITTI point-1 plot the docs show."""
+    from looming.evaluation.figures import plot_real_points, plot_real_sequences
     from looming.evaluation.real import evaluate, load_sequence
 
-    src = ROOT.parent / "shared" / "data" / "real" / "kitti_leadcar"
-    if not (src / "truth.json").is_file():
-        return {"skipped": f"{src} is absent"}
-    methods = ["robust", "ecc_affine", "flow_divergence", "horn", "keypoint_scale", "paper"]
-    res = evaluate([load_sequence(src)], methods, 64, ["given", "tracked"], keep_series=True)
+    real = ROOT.parent / "shared" / "data" / "real"
+    dirs = sorted(p for p in real.iterdir() if (p / "truth.json").is_file()) if real.is_dir() else []
+    if not dirs:
+        return {"skipped": f"{real} holds no sequence (a folder with a truth.json)"}
+    # the paper's method is left out: 600 % on KITTI and no estimate on the hand-held clips
+    methods = ["robust", "ecc_affine", "flow_divergence", "horn", "keypoint_scale"]
+    res = evaluate([load_sequence(p) for p in dirs], methods, None, ["given", "tracked"], keep_series=True)
     series = {(r["sequence"], r["method"], r["point"], r["mode"]): r.pop("series") for r in res["rows"]}
     with tempfile.TemporaryDirectory() as tmp:
-        for p in plot_real_points({k: v for k, v in series.items() if k[2] == 1 and k[3] in ("given", "reference")}, tmp):  # with the truth-causal reference
+        # one figure per sequence: every point, both modes, robust's +-2 sigma band, the truth-causal reference dashed
+        for p in plot_real_sequences(series, tmp, res):
+            name = p.name.removesuffix("_all_points.png")
+            _shrink_png(p, IMG / f"real_{name}.png")
+        # KITTI's point 1 with the true track and the reference (README.md and docs/robust.md show it)
+        kitti = {k: v for k, v in series.items() if k[0] == "kitti_leadcar" and k[2] == 1 and k[3] in ("given", "reference")}
+        for p in plot_real_points(kitti, tmp):
             (IMG / "real_kitti_point1_given.png").write_bytes(Path(p).read_bytes())
-    plot_real_summary(res, IMG / "real_kitti_summary.png")
-    return {"command": "looming evaluate ../shared/data/real/kitti_leadcar --methods " + ",".join(methods) + " --mode both --window-px 64", **res}
+    return {"command": "looming evaluate ../shared/data/real/* --methods " + ",".join(methods) + " --mode both",
+            "figures": [f"docs/img/real_{q['sequence']}.png" for q in res["sequences"]], **res}
 
 
 def main(argv: list[str] | None = None) -> int:

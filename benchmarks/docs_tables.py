@@ -15,7 +15,7 @@ that made it).  A table whose section is absent is left alone and said so.
 ``robust-rows``  the same suite per kind of row, slant errors, worst rows, targets (docs/robust.md)
 ``bench``        every method under every rendered condition (section bench)
 ``bench-rows``   the same run, one row per condition and method with MiD, validity and cost
-``real``         ``looming evaluate`` on the KITTI lead car (section real)
+``real``         ``looming evaluate`` on every shared real sequence, per sequence and pooled (section real)
 ``sim``          the closed-loop table (section sim)
 ``video-free``   the free-camera benchmark pooled per method; ``video-free-rows`` per sequence (section video)
 ``speed``        ``benchmarks/estimate_speed.py``: decoding, one point, a map, the method alone (section speed)
@@ -234,28 +234,52 @@ def bench_rows_table(doc: dict) -> str | None:
 
 
 def real_table(doc: dict) -> str | None:
+    """``looming evaluate`` on every shared real sequence (section real), as ``looming evaluate`` marks it:
+    per sequence a row per mode and method (each point's median relative error, pooled, false alarms,
+    within 2 sigma, latency; the best method of each mode in bold; the truth-causal reference once,
+    never bold), then each method's pooled error per sequence and over all of them."""
     sec = doc.get("real")
-    if not sec or "rows" not in sec:
+    if not sec or "sequences" not in sec:
         return None
-    rows, summ = sec["rows"], sec["summary"]
-    # the truth-causal reference (mode "reference", looming.evaluation.real.REFERENCE) depends on no mode: its own line
-    methods = list(dict.fromkeys(r["method"] for r in rows if r["mode"] != "reference"))
-    out = ["| method | true track, per point | pooled | false alarms (still frames) | tracked, pooled | tracked, false alarms |", "| --- | --- | ---: | ---: | ---: | ---: |"]
+    from looming.evaluation.reports import _bold, _fa, _latency, _pct, _pct_cell, _sigma
 
-    def p(v: float | None) -> str:
-        return "none" if v is None else (f"{100 * v:.1f} %" if v < 1 else f"{100 * v:.0f} %")
+    rows, seqs = sec["rows"], sec["sequences"]
 
-    for m in methods:
-        given = sorted((r for r in rows if r["method"] == m and r["mode"] == "given"), key=lambda r: r["point"])
-        per = " / ".join(p(r["median_rel_err"]) for r in given)
-        g, t = summ.get(f"{m}/given", {}), summ.get(f"{m}/tracked", {})
-        out.append(f"| {m} | {per} | {p(g.get('median_rel_err'))} | {p(g.get('false_alarm_rate'))} | {p(t.get('median_rel_err'))} | {p(t.get('false_alarm_rate'))} |")
-    ref = sorted((r for r in rows if r["mode"] == "reference"), key=lambda r: r["point"])
-    if ref:
-        s = summ.get(ref[0]["method"], {})
-        per = " / ".join(p(r["median_rel_err"]) for r in ref)
-        pooled, fa = p(s.get("median_rel_err")), p(s.get("false_alarm_rate"))
-        out.append(f"| {ref[0]['method']} (reference: the true ranges through the causal fit, either mode) | {per} | {pooled} | {fa} | {pooled} | {fa} |")
+    def ordered(summary: dict) -> list[tuple[str, dict]]:  # the reference last
+        return sorted(summary.items(), key=lambda kv: bool(kv[1].get("reference")))
+
+    def label(s: dict) -> tuple[str, str]:  # (mode, method)
+        return ("either", f"{s['method']} (reference)") if s.get("reference") else (s["mode"], s["method"])
+
+    out = ["Median relative error over the frames with |true looming| >= 0.02/s; false alarms: still frames (|true| < 0.01/s) "
+           "read above 0.05/s; within 2 sigma: the share of the frames stating a sigma whose truth lies within the estimate "
+           "+- 2 sigma; latency: the median stated latency.  truth-causal: the reference, the true ranges through the default "
+           "method's causal fit (the floor; either mode).  **Bold**: the best method of the mode (lowest pooled error); "
+           "the reference never counts.", ""]
+    for q in seqs:
+        name, pts = q["sequence"], q["points"]
+        src = {"truth.json": "from its truth.json", "asked": "asked"}.get(q.get("window_source", ""), q.get("window_source", ""))
+        out += [f"**{name}**: {q['n_frames']} frames, points {', '.join(map(str, pts))}, window {q['window_px']} px ({src}), "
+                f"{'the gyro fed' if q.get('gyro') else 'no gyro'}.", "",
+                f"| mode | method | point {' / '.join(map(str, pts))} | pooled | false alarms | within 2 sigma | latency |",
+                "| --- | --- | --- | ---: | ---: | ---: | ---: |"]
+        best = {v for v in q.get("best", {}).values() if v is not None}
+        for key, s in ordered(q["summary"]):
+            per = {r["point"]: r["median_rel_err"] for r in rows if r["sequence"] == name and r["method"] == s["method"] and r["mode"] == s["mode"]}
+            b = key in best
+            mode, method = label(s)
+            out.append(f"| {mode} | {_bold(method, b)} | {' / '.join(_pct(per.get(p)) for p in pts)} % | {_bold(_pct_cell(s['median_rel_err']), b)} | "
+                       f"{_fa(s)} | {_sigma(s)} | {_latency(s)} |")
+        out.append("")
+    names = [q["sequence"] for q in seqs]
+    out += [f"Pooled median relative error, per sequence and over all {len(seqs)}:", "",
+            "| mode | method | " + " | ".join(names) + " | all sequences |", "| --- | --- |" + " ---: |" * (len(names) + 1)]
+    best = {v for v in sec.get("best", {}).values() if v is not None}
+    for key, s in ordered(sec["summary"]):
+        b = key in best
+        mode, method = label(s)
+        per = [_pct_cell(q["summary"][key]["median_rel_err"]) if key in q["summary"] else "-" for q in seqs]
+        out.append(f"| {mode} | {_bold(method, b)} | " + " | ".join(per) + f" | {_bold(_pct_cell(s['median_rel_err']), b)} |")
     return "\n".join(out) + f"\n\n(`{sec['command']}`; {_made(sec)}.)"
 
 

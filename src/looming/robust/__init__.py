@@ -103,33 +103,48 @@ not hurt); with a zero rate ``ell = s0``.  Without one, the image decides:
 ``ell = s0 -+ r`` by which principal axis lies nearer the texture's tilt when
 ``r`` exceeds ``strain_noise``, else ``s0``.
 
-Temporal fusion (causal)
+Temporal filter (causal)
 ------------------------
-Each new frame is matched against the frame ``history`` frames back (4 by
-default; fewer at the start), giving ``ell = ln(R_ref/R_k)`` over the baseline
-``x = t_k - t_ref``.  For a constant closing speed ``R_ref = R_k + v x``
-exactly, so
+Each new frame is matched against each of the last ``max_keyframes`` (3)
+keyframes, giving ``ell = ln(R_key/R_k)`` over baselines ``x = t_k - t_key``.
+With ``y = -ln R`` every match is a difference ``y_k - y_key``, and the
+looming is the slope, ``L = dy/dt``.  :class:`looming.core.temporal.LoomingFilter`
+fuses them: an interacting multiple model Kalman filter on ``(y, L)`` whose
+mean moves at constant closing speed (``y' = y - ln(1 - L dt)``, ``L' = L /
+(1 - L dt)``: exact, no lag, for a constant speed, as ``e^ell - 1 = L x``
+is), a steady and a manoeuvring model of how the speed changes beyond it,
+and each keyframe a *clone* of the filter's own ``y`` (so a renewal leaves no
+step).  It states the looming's standard error and its latency (the lag
+behind a change of speed, computed by running its gains on a ramp).  The
+newest keyframe is renewed once the next frame's magnification from it would
+pass ``keyframe_log_scale`` (0.15 for the spectrum alone, whose error hardly
+grows with the baseline; ``direct_keyframe_log_scale`` = 0.03 with the direct
+refinement, whose error does), or the match loses correlation, or the
+matcher's reach would be passed: the baseline follows the evidence, not a
+frame count.  No estimate is given until the standard error is below
+``max(max_valid_std_per_s, max_valid_rel_std |L|)``.
 
-.. math:: e^{\\ell} - 1 = L_k \\, x
-
-gives the *instantaneous* looming at the newest frame with no lag for
-constant speed (a fit of ``ln R`` against time would lag half its span,
-about 2.5 % per frame at 400 mm in 20 mm steps).  If the speed changes, the
-estimate is the mean closing speed over the baseline divided by the newest
-range: a delay of ``history / 2`` = 2 frames in the speed.
-(:func:`looming_from_log_range_ratios` takes several baselines at once.)
-The method renews its keyframe after ``history`` frames and fits the looming
-to the last ``fusion_pairs`` matches (:func:`looming.core.kinematics.fit_looming`).
+The stated uncertainty also holds what the change of the surface's
+foreshortening can do to the mean scale: a slanted patch seen from a camera
+that moves across the line of sight magnifies by ``ln(R_key/R_now) + (p cos 2
+tau + q sin 2 tau)`` with ``(p, q)`` the anisotropic strain and ``tau`` the
+tilt (Cipolla and Blake 1992; a floor at constant camera height magnifies as
+``R^-1.5``), so the bias is at most the strain ``r = hypot(p, q)``: half the
+strain rate is added to the standard error.  With a gyro the ambiguity is
+resolved: the scale across the image direction of the camera's translation
+(the point's image motion less the rotation's) is free of it, and it is
+weighed against the mean by ``r^2 / (r^2 + gyro_noise^2)``.
 
 Small windows on real objects
 -----------------------------
 Below ``direct_below_px`` (200 px) the spectral log scale is refined by a
 photometric affine alignment of the keyframe's window onto the frame
-(:mod:`looming.robust.direct`: grey values, no features), used only where it
-agrees; the temporal fit then runs over the chained log range of the last
-frames with a free offset (:func:`looming.core.kinematics.fit_looming_track`),
-and a window off the principal point has its depth ratio turned into a range
-ratio, ``ell = s0 - ln(sec theta_now / sec theta_key)``.
+(:mod:`looming.robust.direct`: grey values, no features, cubic B-spline
+sampling), used only where it agrees, and the spectrum's own reading of the
+pair is fused too.  A window off the principal point has the magnification its
+move there gives taken out: ``1.5 ln(sec theta' / sec theta_key)`` for the
+camera rotation's part (with a gyro), ``ln(sec theta_now / sec theta')`` for the
+translation's (a surface facing the optical axis).
 
 References
 ----------
@@ -141,6 +156,9 @@ References
    shape cues from affine deformations of local 2-D brightness structure",
    Image and Vision Computing 15, 1997 (slant and tilt from affine texture
    distortion, and its isotropy assumption).
+.. [4] R. Cipolla, A. Blake, "Surface orientation and time to contact from
+   image divergence and deformation", ECCV 1992 (the divergence's bias by
+   the deformation, bounded by its magnitude).
 """
 
 

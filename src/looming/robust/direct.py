@@ -269,7 +269,8 @@ def direct_log_scale(
     the spectral ``log_scale`` and ``rotation_rad``, and the final Hann-weighted correlation
     (NaNs when the warped window leaves the image, the fit degenerates, or the fit follows
     something other than the surface at the fixation point).  With ``return_affine``, also the
-    fitted affine's linear part ``A`` (2 x 2, template pixels to frame pixels; None with the NaNs).
+    fitted affine's linear part ``A`` (2 x 2, template pixels to frame pixels; None with the NaNs) and
+    the share of the window's structure (Hann weight x squared gradient) its robust weights kept.
 
     The fit must hold at the fixation point: at least half the (Hann-weighted) pixels within
     ``0.15 N`` of the window's centre must keep weight.  If the first fit follows something
@@ -311,7 +312,8 @@ def direct_log_scale(
     else:
         return _out(math.nan, math.nan, None, return_affine)
     (a11, a12, a21, a22), _, iw, _ = fit
-    if float(tpl.info @ fit[3]) < cfg.direct_min_kept * float(tpl.info.sum()):
+    kept = float(tpl.info @ fit[3]) / max(float(tpl.info.sum()), 1e-30)
+    if kept < cfg.direct_min_kept:
         return _out(math.nan, math.nan, None, return_affine)  # the robust weights dropped most of the structure: nothing agrees
     det_a = a11 * a22 - a12 * a21
     if not det_a > 0:
@@ -323,8 +325,8 @@ def direct_log_scale(
     den = math.sqrt(float(w0 @ (di * di)) * float(w0 @ (dt * dt)))
     if not den > 0:
         return _out(math.nan, math.nan, None, return_affine)
-    return _out(0.5 * math.log(det_a), float(w0 @ (di * dt)) / den, np.array([[a11, a12], [a21, a22]]), return_affine)
+    return _out(0.5 * math.log(det_a), float(w0 @ (di * dt)) / den, np.array([[a11, a12], [a21, a22]]), return_affine, kept)
 
 
-def _out(s: float, corr: float, A: np.ndarray | None, with_affine: bool):  # noqa: ANN202
-    return (s, corr, A) if with_affine else (s, corr)
+def _out(s: float, corr: float, A: np.ndarray | None, with_affine: bool, kept: float = math.nan):  # noqa: ANN202
+    return (s, corr, A, kept) if with_affine else (s, corr)

@@ -400,9 +400,9 @@ class RobustMethod:
         if not m.valid or m.corr < cfg.min_match_corr:
             return m.reason if not m.valid else f"frames do not match (spectral correlation {m.corr:.2f} < {cfg.min_match_corr})"
         # the direct refinement of the log scale, where it agrees with the spectrum
-        spectral_log_scale, direct_corr, direct, A = m.log_scale, math.nan, False, None
+        spectral_log_scale, direct_corr, direct, A, kept = m.log_scale, math.nan, False, None, math.nan
         if key.direct is not None:
-            s_dir, direct_corr, A_dir = direct_log_scale(key.direct, gray, fixation_xy, m.log_scale, m.rotation_rad, cfg, return_affine=True)
+            s_dir, direct_corr, A_dir, kept = direct_log_scale(key.direct, gray, fixation_xy, m.log_scale, m.rotation_rad, cfg, return_affine=True)
             if math.isfinite(s_dir) and direct_corr >= cfg.direct_min_corr and abs(s_dir - m.log_scale) <= cfg.direct_max_change:
                 m, direct, A = replace(m, log_scale=s_dir), True, A_dir
         rr = self._log_range_ratio(m, rate, x, slant, tilt)

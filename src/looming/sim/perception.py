@@ -180,8 +180,11 @@ class MeasuredPerception:
         self.method = config.method or default_method()
         options = dict(config.method_options)
         if self.method == "robust" and not options:
-            # a 48 px window: wavelengths up to a quarter of it (the default tenth is below 5 px)
-            options = {"max_wavelength_frac": 0.25}
+            # a 48 px window: wavelengths up to a quarter of it (the default tenth is below 5 px); a fixation
+            # is 6 frames long, so an estimate from its second frame on (a standard error below 0.1/s) and
+            # one keyframe: with the defaults (three keyframes, no estimate until the error is below
+            # max(0.03/s, half the looming)) the paper's static cylinders read 97 of 100 episodes, 100 with these
+            options = {"max_wavelength_frac": 0.25, "max_valid_std_per_s": 0.1, "max_valid_rel_std": 0.0, "max_keyframes": 1}
         self.estimator = LoomingEstimator(self.camera, config.window_px, self.method, **options)
         self.reset()
 

@@ -116,6 +116,12 @@ def texture_from_image_homography(camera: Camera, texture: Texture, plane: Plane
     return A @ np.linalg.inv(H)
 
 
+def _clip_roi(camera: Camera, roi: tuple[int, int, int, int] | None) -> tuple[int, int, int, int]:
+    """``(x0, y0, x1, y1)`` of the region to render (the whole image when None), clipped to the image."""
+    x0, y0, x1, y1 = roi if roi is not None else (0, 0, camera.width, camera.height)
+    return max(0, int(x0)), max(0, int(y0)), min(camera.width, int(x1)), min(camera.height, int(y1))
+
+
 def render_plane(
     camera: Camera,
     texture: Texture,
@@ -162,9 +168,7 @@ def render_plane(
     if not isinstance(supersample, (int, np.integer)) or supersample < 1:
         raise LoomingError(f"supersample must be an integer >= 1, got {supersample!r}")
     G = texture_from_image_homography(camera, texture, plane, pose)
-    x0, y0, x1, y1 = roi if roi is not None else (0, 0, camera.width, camera.height)
-    x0, y0 = max(0, int(x0)), max(0, int(y0))
-    x1, y1 = min(camera.width, int(x1)), min(camera.height, int(y1))
+    x0, y0, x1, y1 = _clip_roi(camera, roi)
     out = np.full(camera.shape, background, dtype=np.float32)
     if x1 <= x0 or y1 <= y0:
         return out
@@ -480,9 +484,7 @@ def render_layers(
         R_rows, c_rows = pose.R_cam_from_world[None], pose.center_world[None]
     else:
         raise LoomingError(f"pose must be a CameraPose or RowPoses, got {type(pose).__name__}")
-    x0, y0, x1, y1 = roi if roi is not None else (0, 0, camera.width, camera.height)
-    x0, y0 = max(0, int(x0)), max(0, int(y0))
-    x1, y1 = min(camera.width, int(x1)), min(camera.height, int(y1))
+    x0, y0, x1, y1 = _clip_roi(camera, roi)
     out = np.full(camera.shape, background, dtype=np.float32)
     if x1 <= x0 or y1 <= y0:
         return out
