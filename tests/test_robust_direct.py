@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 
-import cv2
 import numpy as np
 import pytest
 
@@ -209,3 +208,18 @@ def test_direct_alignment_is_unbiased_at_the_small_magnifications_of_a_fast_came
     s, corr = direct_log_scale(direct_template(a, c, 64, CFG), b, c, math.log(m), 0.0, CFG)
     assert corr > 0.95
     assert abs(s / math.log(m) - 1.0) < 0.03, (s, math.log(m))
+
+
+def test_adaptive_noise_inflates_a_stream_whose_innovations_are_too_large():
+    """``adaptive_noise_memory_s``: a stream whose normalised innovations run at 3 sigma gets its sigma
+    inflated about threefold, and the inflation fades once they are back at 1 sigma."""
+    m = LoomingEstimator(Camera(256, 256, 400.0), 64, method="robust", adaptive_noise_memory_s=1.0).method
+    decay = math.exp(-(1 / 30) / 1.0)
+    for _ in range(60):
+        m._note_innovation("direct", 3.0, decay)
+    assert 8.0 < m._z2["direct"] < 9.0 + 1e-9 and m._z2["spectral"] == 1.0
+    for _ in range(300):
+        m._note_innovation("direct", 1.0, decay)
+    assert m._z2["direct"] < 1.1
+    m._note_innovation("direct", math.nan, decay)  # a measurement not used leaves it
+    assert m._z2["direct"] < 1.1

@@ -11,6 +11,7 @@ reason.
 
 from __future__ import annotations
 
+import inspect
 import math
 from dataclasses import replace
 from typing import Any
@@ -22,8 +23,6 @@ from .image import gray_frame
 from .kinematics import log_scale_from_looming
 from .methods import DEFAULT_METHOD, make_method, parse_method_spec
 from .results import LoomingError, LoomingEstimate
-import inspect
-
 from .validate import check_int, check_optional_angular_velocity, check_optional_rate, check_time, check_xy
 
 __all__ = ["LoomingEstimator", "finish_estimate", "MIN_FRAME_INTERVAL_S", "MAX_ABS_LOOMING_PER_S"]

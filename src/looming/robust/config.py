@@ -233,6 +233,10 @@ class RobustConfig:
         is below the larger of this (1/s) and ``max_valid_rel_std`` times the
         looming: no start-up transient (the first frames of a run at 30 Hz say
         little: a rendered zoom read 34 % high at its second frame).
+    adaptive_noise_memory_s : float
+        Time constant (s) of the running mean of each measurement stream's squared
+        normalised innovation (the direct refinement's, the spectrum's); a stream
+        whose mean stays above 1 has its sigma inflated by its square root; 0: not.
     foreshortening_memory_s : float
         Learn the change of foreshortening from the run (:meth:`RobustMethod._foreshortening`)
         with this time constant (s); 0: not.
@@ -317,6 +321,7 @@ class RobustConfig:
     ambiguity_memory_s: float = 0.3
     fuse_spectral: bool = True
     foreshortening_memory_s: float = 0.0
+    adaptive_noise_memory_s: float = 0.0
     foreshortening_smooth: bool = False
     gyro_min_translation_px: float = 0.75
     gyro_noise: float = 0.01
@@ -332,7 +337,7 @@ class RobustConfig:
             "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "direct_min_kept": (0.0, 1.0), "direct_max_pixels": (64, 10**7),
             "direct_below_px": (0, 100000), "direct_huber_iterations": (0, 100),
             "process_noise": (1e-4, 100.0), "steady_process_noise": (0.0, 100.0), "switch_rate_per_s": (0.0, 1e3), "direct_noise": (1e-6, 1.0), "spectral_noise": (1e-6, 1.0), "max_valid_std_per_s": (1e-4, 1e3), "max_valid_rel_std": (0.0, 1e3),
-            "ambiguity_memory_s": (0.0, 1e3), "gyro_min_translation_px": (0.0, 1e4), "foreshortening_memory_s": (0.0, 1e4), "gyro_noise": (1e-6, 1.0),
+            "ambiguity_memory_s": (0.0, 1e3), "gyro_min_translation_px": (0.0, 1e4), "foreshortening_memory_s": (0.0, 1e4), "adaptive_noise_memory_s": (0.0, 1e4), "gyro_noise": (1e-6, 1.0),
         })
         for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur", "fuse_spectral", "foreshortening_smooth"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):

@@ -168,6 +168,8 @@ class RobustMethod:
         self._fc_S = np.zeros((3, 3))  # running second moments of (strain p, strain q, innovation)
         self._fc_n = 0.0
         self._fc_c = (0.0, 0.0)  # the foreshortening correction in use
+        self._z2 = {"direct": 1.0, "spectral": 1.0}  # running mean squared normalised innovation per measurement stream
+        self._z2_w = {"direct": 0.0, "spectral": 0.0}
 
     # -- slant ---------------------------------------------------------------
     def _fused_slant(self, t_s: float, slant_rad: float, motion_slant_rad: float, rate: float | None) -> float:
@@ -468,6 +470,17 @@ class RobustMethod:
             return [replace(q, ell=q.ell - (cu[0] * sm[0] + cu[1] * sm[1]) * (t_s - q.key.t_s)) for q in meas]
         return [replace(q, ell=q.ell - (cu[0] * q.strain_rate[0] + cu[1] * q.strain_rate[1]) * (t_s - q.key.t_s)) for q in meas]
 
+    def _note_innovation(self, kind: str, z: float, decay: float) -> None:
+        """A running mean of a measurement stream's squared normalised innovation (at its nominal
+        sigma): where it stays above 1 the stream is noisier than its sigma says (the direct
+        alignment following a second layer of the window, say), and its sigma is inflated by its
+        square root (an adaptive measurement noise, Mehra 1970)."""
+        if not math.isfinite(z):
+            return
+        w = self._z2_w[kind] * decay + 1.0
+        self._z2[kind] = (self._z2[kind] * self._z2_w[kind] * decay + min(z * z, 100.0)) / w
+        self._z2_w[kind] = w
+
     # -- keyframes -----------------------------------------------------------
     def _new_keyframe(self, gray: np.ndarray, fixation_xy: tuple[float, float], t_s: float, log_mean_scale: float,
                       n_frames: int, plain: list[LogPolarSpectrum | None] | None = None) -> None:
@@ -587,12 +600,19 @@ class RobustMethod:
         learn = cfg.foreshortening_memory_s > 0 and rate is None and angular_velocity_rad_s is None
         if learn:
             meas = self._foreshortening(meas, t_s)
+        am = cfg.adaptive_noise_memory_s
+        decay = math.exp(-max(t_s - (self._last_t if self._last_t is not None else t_s), 0.0) / am) if am > 0 else 0.0
         for q in meas:
-            self._filter.measure(q.key.ref_id, q.ell, q.sigma)
+            kind = "direct" if q.direct else "spectral"
+            inflate = math.sqrt(max(1.0, self._z2[kind])) if am > 0 else 1.0
+            z = self._filter.measure(q.key.ref_id, q.ell, q.sigma * inflate)
+            self._note_innovation(kind, z * inflate, decay)
             if self.config.fuse_spectral and q.direct:
                 # the spectrum's own reading of the same pair: partly independent errors (texture statistics,
                 # not pixel alignment), so the two together are better than either alone
-                self._filter.measure(q.key.ref_id, q.ell - (q.match.log_scale - q.spectral_log_scale), self.config.spectral_noise)
+                inflate = math.sqrt(max(1.0, self._z2["spectral"])) if am > 0 else 1.0
+                z = self._filter.measure(q.key.ref_id, q.ell - (q.match.log_scale - q.spectral_log_scale), self.config.spectral_noise * inflate)
+                self._note_innovation("spectral", z * inflate, decay)
         self._strain_rates.append((m.strain_p / x, m.strain_q / x))
         L, std = self._filter.looming, self._filter.std
         self._looming = L
