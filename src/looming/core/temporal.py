@@ -56,7 +56,7 @@ measurements", ICRA 2002.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -93,11 +93,7 @@ class FilterConfig:
         itself: the looming known to a fraction of itself, or to within a
         hundredth per second of zero.
     min_measurements : int
-        ... and at least this many measurements went in since the start of the run ...
-    min_span_s : float
-        ... and the run spans at least this long (s): a fifth of a second, six
-        frames at 30 Hz (the first frames of a run at 30 Hz read a rendered
-        zoom 5-11 % off with the spectrum alone), two at 10 Hz, one at 1 Hz.
+        ... and at least this many measurements went in since the start of the run.
     max_clones : int
         At most this many references are kept; adding one more drops the oldest.
     """
@@ -111,14 +107,13 @@ class FilterConfig:
     max_valid_std_per_s: float = 0.1
     max_valid_rel_std: float = 0.0
     min_measurements: int = 1
-    min_span_s: float = 0.0
     max_clones: int = 4
 
     def __post_init__(self) -> None:
         check_ranges(self, {
             "process_noise": (0.0, 100.0), "steady_process_noise": (0.0, 100.0), "switch_rate_per_s": (0.0, 1e3),
             "initial_looming_std": (1e-6, 1e3), "huber_sigma": (0.1, 1e3),
-            "reject_sigma": (0.1, 1e6), "max_valid_std_per_s": (0.0, 1e6), "max_valid_rel_std": (0.0, 1e3), "min_measurements": (1, 1000), "min_span_s": (0.0, 1e6), "max_clones": (1, 32),
+            "reject_sigma": (0.1, 1e6), "max_valid_std_per_s": (0.0, 1e6), "max_valid_rel_std": (0.0, 1e3), "min_measurements": (1, 1000), "max_clones": (1, 32),
         })
         if not self.reject_sigma >= self.huber_sigma:
             raise LoomingError(f"reject_sigma ({self.reject_sigma}) must be >= huber_sigma ({self.huber_sigma})")
@@ -223,7 +218,6 @@ class LoomingFilter:
         self._ids: list[int] = []  # clone id per clone slot
         self._next_id = 0
         self._t = math.nan
-        self._t0 = math.nan
         self._pending = False  # measurements since the last model-probability update
         self._xt = np.zeros(2)  # the shadow's true (y, L): its looming rises at 1/s per second beyond the model
         self._clone_yt: list[float] = []  # the shadow's true y at each clone
@@ -247,7 +241,7 @@ class LoomingFilter:
         qs = [cfg.steady_process_noise, cfg.process_noise] if cfg.steady_process_noise > 0 else [cfg.process_noise]
         self._models = [_Model(q, cfg.initial_looming_std) for q in qs]
         self._mu = np.full(len(qs), 1.0 / len(qs))
-        self._t = self._t0 = float(t_s)
+        self._t = float(t_s)
         return self.clone()
 
     def _settle(self) -> None:
@@ -373,8 +367,7 @@ class LoomingFilter:
 
     @property
     def supported(self) -> bool:
-        if not (self.started and self.n_measurements >= self.config.min_measurements
-                and self._t - self._t0 >= self.config.min_span_s - 1e-9):
+        if not (self.started and self.n_measurements >= self.config.min_measurements):
             return False
         _, L, var, _ = self._combined()
         cfg = self.config
@@ -407,7 +400,7 @@ def filter_track(t_s: np.ndarray, log_range: np.ndarray, sigma: float, config: F
     cfg = config if config is not None else FilterConfig()
     if max_lag < 1:
         raise LoomingError(f"max_lag must be >= 1, got {max_lag!r}")
-    f = LoomingFilter(FilterConfig(**{**cfg.__dict__, "max_clones": max(cfg.max_clones, max_lag)}))
+    f = LoomingFilter(replace(cfg, max_clones=max(cfg.max_clones, max_lag)))
     n = t.size
     L, sd, lat = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     refs: list[tuple[int, float]] = []  # (clone id, y)

@@ -322,7 +322,6 @@ class RobustConfig:
     fuse_spectral: bool = True
     foreshortening_memory_s: float = 0.0
     adaptive_noise_memory_s: float = 0.0
-    foreshortening_smooth: bool = False
     gyro_min_translation_px: float = 0.75
     gyro_noise: float = 0.01
 
@@ -339,7 +338,7 @@ class RobustConfig:
             "process_noise": (1e-4, 100.0), "steady_process_noise": (0.0, 100.0), "switch_rate_per_s": (0.0, 1e3), "direct_noise": (1e-6, 1.0), "spectral_noise": (1e-6, 1.0), "max_valid_std_per_s": (1e-4, 1e3), "max_valid_rel_std": (0.0, 1e3),
             "ambiguity_memory_s": (0.0, 1e3), "gyro_min_translation_px": (0.0, 1e4), "foreshortening_memory_s": (0.0, 1e4), "adaptive_noise_memory_s": (0.0, 1e4), "gyro_noise": (1e-6, 1.0),
         })
-        for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur", "fuse_spectral", "foreshortening_smooth"):
+        for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur", "fuse_spectral"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise LoomingError(f"{name} must be True or False, got {getattr(self, name)!r}")
         tol = self.direct_tolerance

@@ -33,7 +33,6 @@ class _Keyframe:
     specs: tuple[LogPolarSpectrum | None, ...]  # the main window's spectrum, then the consensus windows' (None: outside)
     sub_specs: tuple = ()  # the perspective slant's half-size sub-window spectra
     log_mean_scale: float = 0.0  # cumulative mean log magnification s0 (ln sqrt(gamma_first / gamma_key))
-    n_frames: int = 0  # frames of the run up to the keyframe
     xy: tuple[float, float] = (math.nan, math.nan)  # the fixation point in the keyframe
     direct: DirectTemplate | None = None  # its window for the direct refinement
     cam_R: np.ndarray | None = None  # the camera's orientation (from the gyro, relative to the run's start), if known
@@ -161,13 +160,10 @@ class RobustMethod:
         self._persp_cache: tuple[float, float] | None = None
         self._strain_rates: deque[tuple[float, float]] = deque(maxlen=cfg.slant_rate_frames)
         self._strain_mean: np.ndarray | None = None  # running mean of the anisotropic strain rate (1/s)
-        self._frames_since_key = 0
-        self._n_frames = 0
         self._cam_R: np.ndarray | None = None  # the camera's orientation from the gyro, relative to the run's start
         self._last_gyro: np.ndarray | None = None
         self._fc_S = np.zeros((3, 3))  # running second moments of (strain p, strain q, innovation)
         self._fc_n = 0.0
-        self._fc_c = (0.0, 0.0)  # the foreshortening correction in use
         self._z2 = {"direct": 1.0, "spectral": 1.0}  # running mean squared normalised innovation per measurement stream
         self._z2_w = {"direct": 0.0, "spectral": 0.0}
 
@@ -464,10 +460,6 @@ class RobustMethod:
         g = z2 / (z2 + 9.0)
         norm = float(np.hypot(*c))
         cu = g * (c / norm if norm > 1.0 else c)
-        self._fc_c = (float(cu[0]), float(cu[1]))
-        if cfg.foreshortening_smooth and self._strain_mean is not None:
-            sm = self._strain_mean
-            return [replace(q, ell=q.ell - (cu[0] * sm[0] + cu[1] * sm[1]) * (t_s - q.key.t_s)) for q in meas]
         return [replace(q, ell=q.ell - (cu[0] * q.strain_rate[0] + cu[1] * q.strain_rate[1]) * (t_s - q.key.t_s)) for q in meas]
 
     def _note_innovation(self, kind: str, z: float, decay: float) -> None:
@@ -483,19 +475,18 @@ class RobustMethod:
 
     # -- keyframes -----------------------------------------------------------
     def _new_keyframe(self, gray: np.ndarray, fixation_xy: tuple[float, float], t_s: float, log_mean_scale: float,
-                      n_frames: int, plain: list[LogPolarSpectrum | None] | None = None) -> None:
+                      plain: list[LogPolarSpectrum | None] | None = None) -> None:
         """Make this frame a keyframe: its plain spectra (reused when given), its clone in the
         filter and, with the perspective slant on, its sub-window spectra."""
         specs = plain if plain is not None else self._spectra(gray, fixation_xy, 1.0)
         subs = tuple(sub_window_spectra(gray, fixation_xy, self.window_px, self.config)) if self._persp else ()
         tpl = direct_template(gray, fixation_xy, self.window_px, self.config) if self._direct else None
         ref = self._filter.start(t_s) if not self._filter.started else self._filter.clone()
-        key = _Keyframe(t_s, ref, tuple(specs), subs, log_mean_scale, n_frames, (float(fixation_xy[0]), float(fixation_xy[1])), tpl,
+        key = _Keyframe(t_s, ref, tuple(specs), subs, log_mean_scale, (float(fixation_xy[0]), float(fixation_xy[1])), tpl,
                         None if self._cam_R is None else self._cam_R.copy())
         self._keys.append(key)
         while len(self._keys) > self.config.max_keyframes:
             self._filter.drop(self._keys.pop(0).ref_id)
-        self._frames_since_key = 0
 
     def _out_of_reach(self, key: _Keyframe, t_s: float) -> bool:
         """Whether the magnification or rotation from ``key`` to ``t_s`` is beyond the matcher's reach."""
@@ -552,10 +543,9 @@ class RobustMethod:
                 return LoomingEstimate.invalid(t_s, spec0.reason, self.name, extras={"contrast": spec0.contrast})
             slant_static, tilt, tex_slant = self._static_slant(spec0)
             slant = self._fused_slant(t_s, slant_static, math.nan, rate)
-            self._new_keyframe(gray, fixation_xy, t_s, 0.0, 0, plain)
+            self._new_keyframe(gray, fixation_xy, t_s, 0.0, plain)
             self._slants.append((t_s, slant_static, math.nan))
             self._last_t = t_s
-            self._n_frames = 1
             return LoomingEstimate.invalid(t_s, "need a second frame", self.name, slant_rad=slant, tilt_rad=tilt, density=1.0,
                                            extras={"contrast": spec0.contrast, "fine_ratio": spec0.fine_ratio, "slant_texture_rad": tex_slant})
         # 1. the matches against the live keyframes, the newest first (it measures the frame's slant)
@@ -587,9 +577,8 @@ class RobustMethod:
             p0 = plain[0]
             assert p0 is not None
             if p0.valid:
-                self._new_keyframe(gray, fixation_xy, t_s, 0.0, 0, plain)
+                self._new_keyframe(gray, fixation_xy, t_s, 0.0, plain)
                 self._last_t = t_s
-                self._n_frames = 1
             return LoomingEstimate.invalid(t_s, reason or "frames do not match", self.name, extras={"contrast": p0.contrast})
         slant_static, tilt, tex_slant, slant = meas[0].slant
         extras: dict[str, Any] = {"slant_texture_rad": tex_slant}
@@ -626,19 +615,15 @@ class RobustMethod:
         ambiguity = 0.0 if rate is not None else (1.0 - best.gyro) * 0.5 * float(np.hypot(*self._strain_mean))
         std_total = math.sqrt(std * std + ambiguity * ambiguity)
         log_mean_scale = newest.log_mean_scale + m.log_scale
-        self._frames_since_key += 1
-        self._n_frames += 1
-        # the slant from motion (a turning surface, encoder rate given) over the longest baseline: the most turn
-        rr = max(meas, key=lambda q: t_s - q.key.t_s).range_ if math.isfinite(best.range_.motion_slant_rad) or rate is not None else best.range_
-        if not math.isfinite(rr.motion_slant_rad):
-            rr = best.range_
+        # the match against the oldest live keyframe: the longest baseline, the most turn (the slant from
+        # motion, a turning surface with an encoder rate) and magnification (the perspective slant) to see
+        oldest = max(meas, key=lambda q: t_s - q.key.t_s)
+        rr = oldest.range_ if math.isfinite(oldest.range_.motion_slant_rad) else best.range_
         tilt = rr.tilt_rad
         # 3. renew the keyframe when due; measure the perspective slant against the old one then
         txy = (math.nan, math.nan)
         renew = self._renew_due(t_s, m.corr)
         early = sum(1 for q in self._tan_xy if math.isfinite(q[0])) < 3
-        # against the oldest live keyframe: the longest baseline, the most magnification to see the gradient in
-        oldest = max(meas, key=lambda q: t_s - q.key.t_s)
         if self._persp and oldest.key.sub_specs and not math.isfinite(rr.motion_slant_rad) and (renew or early):
             txy = perspective_tan_slant(list(oldest.key.sub_specs), gray, fixation_xy, self.window_px, cfg, oldest.match.log_scale,
                                         self.camera.focal_px)
@@ -646,7 +631,7 @@ class RobustMethod:
                 self._tan_xy.append(txy)
                 self._persp_cache = None
         if renew:
-            self._new_keyframe(gray, fixation_xy, t_s, log_mean_scale, newest.n_frames + self._frames_since_key)
+            self._new_keyframe(gray, fixation_xy, t_s, log_mean_scale)
         p_slant, p_tilt = self._perspective_slant()
         if math.isfinite(p_slant) and not math.isfinite(rr.motion_slant_rad):
             slant_static, tilt, slant = p_slant, p_tilt, p_slant
