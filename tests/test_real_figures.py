@@ -15,13 +15,13 @@ from looming.evaluation.real import evaluate, load_sequence
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"
 
-# (sequence, point ids or None for all, mode, bound on the pooled median relative error, measured)
+# (sequence, point ids or None for all, mode, bound on the pooled median relative error, measured; with the keypoint stream, 2026-12-22)
 CASES = [
-    ("kitti_leadcar", None, "given", 0.08, 0.070),
-    ("kitti_leadcar", (0, 2), "tracked", 0.065, 0.055),
-    ("7scenes_redkitchen_a", (1, 4), "given", 0.50, 0.424),
-    ("7scenes_redkitchen_b", (1, 2), "given", 0.65, 0.556),
-    ("7scenes_redkitchen_c", (2, 3), "given", 0.72, 0.615),
+    ("kitti_leadcar", None, "given", 0.072, 0.062),
+    ("kitti_leadcar", (0, 2), "tracked", 0.074, 0.064),
+    ("7scenes_redkitchen_a", (1, 4), "given", 0.46, 0.400),
+    ("7scenes_redkitchen_b", (1, 2), "given", 0.49, 0.426),
+    ("7scenes_redkitchen_c", (2, 3), "given", 0.65, 0.563),
 ]
 
 
@@ -47,7 +47,7 @@ def test_the_default_method_holds_its_figures_on_the_shared_footage(name, points
 
 def test_the_receding_clip_reads_receding():
     """Clip c recedes: the sign of the estimate is right in most frames whose truth is at least 0.02/s
-    in magnitude (measured on points 2 and 3: 83 %; on all four 76 %, against a target of 90 %)."""
+    in magnitude (measured on points 2 and 3: 85 %; on all four 79 %, against a target of 90 %)."""
     import numpy as np
 
     from looming.evaluation.real import run_point

@@ -31,24 +31,34 @@ def leaving():
     return frames
 
 
+def _err(e, f) -> float:
+    """The relative error against the truth of whatever surface point is fixated: the one seen at the tracked pixel."""
+    true = LEAVING.looming_at_pixel(f.t_s, e.extras["fixation_xy"])
+    return abs(e.looming_per_s - true) / true
+
+
 def _run(frames, refixate: bool):
     est = VideoLoomingEstimator(CAM, method="robust", fixation=frames[0].point_xy, refixate=refixate)
     out = [est.update(f.image, f.t_s) for f in frames]
-    # truth of whatever surface point is fixated: the one seen at the tracked pixel
-    errs = [abs(e.looming_per_s - LEAVING.looming_at_pixel(f.t_s, e.extras["fixation_xy"])) / LEAVING.looming_at_pixel(f.t_s, e.extras["fixation_xy"])
-            for e, f in zip(out, frames) if e.valid]
+    errs = [_err(e, f) for e, f in zip(out, frames) if e.valid]
     return out, float(np.mean([e.valid for e in out])), float(np.median(errs))
 
 
 def test_refixation_keeps_frames_valid_with_the_error_unchanged(leaving):
     on, valid_on, err_on = _run(leaving, True)
     off, valid_off, err_off = _run(leaving, False)
-    # measured: 95.1 % valid (39 of 41: the first frame and the one where the new point starts), median error 1.5 %
+    # measured: 95.1 % valid (39 of 41: the first frame and the one where the new point starts), median error 1.0 %
     # (each new point starts its temporal filter afresh); without re-fixation 48.8 % valid (every frame after the
-    # window reached the border), 0.9 %
+    # window reached the border), 0.4 %
     assert valid_on >= 0.90
     assert valid_off < 0.60
-    assert err_on < 0.03 and err_on < err_off + 0.01
+    assert err_on < 0.03
+    # the frames both measure are the same point's, measured the same; after the re-fixation the new points read
+    # 3.8 % (2.4 % without the keypoint stream; 7.7 % when descriptor-matched keypoints were fused uncorrected for the turn)
+    both = [k for k, (a, b) in enumerate(zip(on, off)) if a.valid and b.valid]
+    assert len(both) >= 15 and all(on[k].looming_per_s == off[k].looming_per_s for k in both)
+    after = [k for k, (a, b) in enumerate(zip(on, off)) if a.valid and not b.valid]
+    assert len(after) >= 15 and float(np.median([_err(on[k], leaving[k]) for k in after])) < 0.05
     segments = [e.extras["segment"] for e in on]
     assert segments == sorted(segments) and segments[-1] >= 1  # numbered in order, at least one new point
     starts = [e for a, e in zip(on, on[1:]) if e.extras["segment"] != a.extras["segment"]]

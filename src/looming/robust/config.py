@@ -244,6 +244,28 @@ class RobustConfig:
         Where the direct refinement is used, the spectrum's own log scale of the
         same pair is fused too (with ``spectral_noise``): its errors come from
         the texture's statistics, not the pixels' alignment.
+    fuse_keypoints : bool
+        Each pair is also measured by its keyframe's SIFT keypoints tracked
+        into the frame (pyramidal Lucas-Kanade, kept where the track back
+        returns within 0.5 px; the inliers of a RANSAC similarity; the median
+        ratio of their pairs' distances: :func:`looming.core.keypoints.tracked_scale`),
+        fused with ``keypoint_noise`` where the keyframe has corners enough
+        and enough of them track (``KeypointConfig.min_matches``): errors of
+        a few persistent corners, not of the whole window's texture or pixels.
+        Each such reading carries the pair's own corrections: the off-axis move
+        and, with an encoder's slant rate, the strain term of the turning
+        surface; where the image's own evidence of turning corrected the
+        pair's reading, the keypoints' mean scale (biased as the uncorrected
+        reading is) stays out.
+    keypoint_noise : float
+        ... its standard deviation (of ``ln m``): at least this, more where the
+        pairs' ratios spread more (:class:`looming.core.keypoints.KeypointScale`).
+    keypoint_below_px : int
+        ... for windows smaller than this only.  A larger window sees enough
+        texels for the spectrum and the alignment, and a magnification that
+        varies over it with the depth of a slanted surface: the median of the
+        RANSAC inliers' ratios then reads a part of it (the suite's 45 deg
+        approach at 200 px: 16 % against 5 % per frame).
     gyro_min_translation_px : float
         With a gyro, the scale is read across the image direction of the
         camera's translation (the point's image motion less the rotation's)
@@ -324,6 +346,9 @@ class RobustConfig:
     adaptive_noise_memory_s: float = 0.0
     gyro_min_translation_px: float = 0.75
     gyro_noise: float = 0.01
+    fuse_keypoints: bool = True
+    keypoint_noise: float = 0.003
+    keypoint_below_px: int = 128
 
     def __post_init__(self) -> None:
         # Every float field's type and finite range first (a tuple, a string or inf is refused in one line);
@@ -346,9 +371,9 @@ class RobustConfig:
             "direct_min_corr": (-1.0, 1.0), "direct_max_change": (0.0, 10.0), "direct_min_kept": (0.0, 1.0), "direct_max_pixels": (64, 10**7),
             "direct_below_px": (0, 100000), "direct_huber_iterations": (0, 100),
             "process_noise": (1e-4, 100.0), "steady_process_noise": (0.0, 100.0), "switch_rate_per_s": (0.0, 1e3), "direct_noise": (1e-6, 1.0), "spectral_noise": (1e-6, 1.0), "max_valid_std_per_s": (1e-4, 1e3), "max_valid_rel_std": (0.0, 1e3),
-            "ambiguity_memory_s": (0.0, 1e3), "gyro_min_translation_px": (0.0, 1e4), "foreshortening_memory_s": (0.0, 1e4), "adaptive_noise_memory_s": (0.0, 1e4), "gyro_noise": (1e-6, 1.0),
+            "ambiguity_memory_s": (0.0, 1e3), "gyro_min_translation_px": (0.0, 1e4), "foreshortening_memory_s": (0.0, 1e4), "adaptive_noise_memory_s": (0.0, 1e4), "gyro_noise": (1e-6, 1.0), "keypoint_noise": (1e-6, 1.0), "keypoint_below_px": (0, 100000),
         })
-        for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur", "fuse_spectral"):
+        for name in ("direct_refine", "off_axis_correction", "use_image_slant_rate", "fit_blur", "fuse_spectral", "fuse_keypoints"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise LoomingError(f"{name} must be True or False, got {short_repr(getattr(self, name))}")
         tol = self.direct_tolerance
@@ -363,7 +388,7 @@ class RobustConfig:
         if not (0.0 < self.max_wavelength_frac <= 0.5):
             raise LoomingError(f"max_wavelength_frac must be in (0, 0.5], got {self.max_wavelength_frac!r}")
         for name, lo in (("n_log_radius", 8), ("n_orient", 8), ("max_keyframes", 1), ("iterations", 1), ("slant_frames", 1), ("perspective_slant_every", 0), ("slant_rate_frames", 2), ("direct_max_px", 8), ("direct_iterations", 1),
-                         ("direct_below_px", 0), ("direct_max_pixels", 64), ("direct_huber_iterations", 0)):
+                         ("direct_below_px", 0), ("keypoint_below_px", 0), ("direct_max_pixels", 64), ("direct_huber_iterations", 0)):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < lo:
                 raise LoomingError(f"{name} must be an integer >= {lo}, got {v!r}")

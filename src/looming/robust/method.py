@@ -10,7 +10,8 @@ from typing import Any
 import numpy as np
 
 from ..core.geometry import Camera, rotation_fixating
-from ..core.image import check_frame
+from ..core.image import check_frame, extract_window
+from ..core.keypoints import KeypointConfig, detect_keypoints, make_detector, to_uint8_window, tracked_scale
 from ..core.options import config_from_options
 from ..core.results import LoomingError, LoomingEstimate, SlantEstimate
 from ..core.temporal import FilterConfig, LoomingFilter
@@ -23,6 +24,9 @@ from .slant import perspective_tan_slant, spectral_slant, sub_window_spectra
 from .spectrum import LogPolarSpectrum, window_spectrum
 
 __all__ = ["RobustMethod"]
+
+#: The keypoint stream's pair measurement (``fuse_keypoints``): the ``keypoint_scale`` baseline's defaults.
+_KEYPOINTS = KeypointConfig()
 
 
 
@@ -38,6 +42,7 @@ class _Keyframe:
     xy: tuple[float, float] = (math.nan, math.nan)  # the fixation point in the keyframe
     direct: DirectTemplate | None = None  # its window for the direct refinement
     cam_R: np.ndarray | None = None  # the camera's orientation (from the gyro, relative to the run's start), if known
+    keypoints: tuple | None = None  # its window's keypoints for the keypoint stream (None: none, or the stream is off)
 
 
 @dataclass(frozen=True)
@@ -141,6 +146,8 @@ class RobustMethod:
             except LoomingError:
                 self._persp = False
         self._direct = self.config.direct_refine and self.window_px < self.config.direct_below_px
+        self._fuse_kp = self.config.fuse_keypoints and self.window_px < self.config.keypoint_below_px
+        self._detector = make_detector(_KEYPOINTS) if self._fuse_kp else None
         o = self.config.consensus_offset
         self._offsets: tuple[tuple[float, float], ...] = ((0.0, 0.0),)
         if self.window_px < self.config.consensus_below_px and o > 0:
@@ -169,8 +176,8 @@ class RobustMethod:
         self._last_gyro: np.ndarray | None = None
         self._fc_S = np.zeros((3, 3))  # running second moments of (strain p, strain q, innovation)
         self._fc_n = 0.0
-        self._z2 = {"direct": 1.0, "spectral": 1.0}  # running mean squared normalised innovation per measurement stream
-        self._z2_w = {"direct": 0.0, "spectral": 0.0}
+        self._z2 = {"direct": 1.0, "spectral": 1.0, "keypoint": 1.0}  # running mean squared normalised innovation per measurement stream
+        self._z2_w = {"direct": 0.0, "spectral": 0.0, "keypoint": 0.0}
 
     # -- slant ---------------------------------------------------------------
     def _fused_slant(self, t_s: float, slant_rad: float, motion_slant_rad: float, rate: float | None) -> float:
@@ -467,6 +474,37 @@ class RobustMethod:
         cu = g * (c / norm if norm > 1.0 else c)
         return [replace(q, ell=q.ell - (cu[0] * q.strain_rate[0] + cu[1] * q.strain_rate[1]) * (t_s - q.key.t_s)) for q in meas]
 
+    def _fuse_keypoints(self, meas: list[_Measurement], gray: np.ndarray, fixation_xy: tuple[float, float], rate: float | None,
+                        decay: float) -> int:
+        """Each pair measured again by its keyframe's keypoints tracked into this frame (``fuse_keypoints``:
+        :func:`looming.core.keypoints.tracked_scale`), where the keyframe has corners enough and enough of
+        them track, into the filter with ``keypoint_noise`` (or their own standard error, where larger);
+        the number of pairs measured so."""
+        cfg = self.config
+        img = self._keypoint_image(gray, fixation_xy)
+        if img is None:
+            return 0
+        n = 0
+        for q in meas:
+            if q.key.keypoints is None:
+                continue
+            # The pair's own corrections carried over: the off-axis move, and with an encoder's slant rate the strain
+            # term of the turning surface.  Where the image's own evidence of turning corrected the pair's reading,
+            # the keypoints' mean scale is biased as the uncorrected reading is: it stays out (docs/robust.md).
+            turn = q.range_.ell - q.match.log_scale
+            if rate is None and turn != 0.0:
+                continue
+            k = tracked_scale(q.key.keypoints, img, _KEYPOINTS)
+            if not k.valid:
+                continue
+            ell_kp = k.log_scale + turn - self._off_axis_log_scale(q.key, fixation_xy)
+            inflate = math.sqrt(max(1.0, self._z2["keypoint"])) if cfg.adaptive_noise_memory_s > 0 else 1.0
+            sigma = max(cfg.keypoint_noise, k.std) if math.isfinite(k.std) else cfg.keypoint_noise
+            z = self._filter.measure(q.key.ref_id, ell_kp, sigma * inflate)
+            self._note_innovation("keypoint", z * inflate, decay)
+            n += 1
+        return n
+
     def _note_innovation(self, kind: str, z: float, decay: float) -> None:
         """A running mean of a measurement stream's squared normalised innovation (at its nominal
         sigma): where it stays above 1 the stream is noisier than its sigma says (the direct
@@ -486,12 +524,26 @@ class RobustMethod:
         specs = plain if plain is not None else self._spectra(gray, fixation_xy, 1.0)
         subs = tuple(sub_window_spectra(gray, fixation_xy, self.window_px, self.config)) if self._persp else ()
         tpl = direct_template(gray, fixation_xy, self.window_px, self.config) if self._direct else None
+        kps = self._keypoints(gray, fixation_xy) if self._fuse_kp else None
         ref = self._filter.start(t_s) if not self._filter.started else self._filter.clone()
         key = _Keyframe(t_s, ref, tuple(specs), subs, log_mean_scale, (float(fixation_xy[0]), float(fixation_xy[1])), tpl,
-                        None if self._cam_R is None else self._cam_R.copy())
+                        None if self._cam_R is None else self._cam_R.copy(), kps)
         self._keys.append(key)
         while len(self._keys) > self.config.max_keyframes:
             self._filter.drop(self._keys.pop(0).ref_id)
+
+    def _keypoint_image(self, gray: np.ndarray, fixation_xy: tuple[float, float]) -> np.ndarray | None:
+        """The window with its margin as the 8-bit image the keypoint stream reads (None when it leaves the image)."""
+        patch = extract_window(gray, fixation_xy, self.window_px, int(_KEYPOINTS.margin_px))
+        return None if patch is None else to_uint8_window(patch)
+
+    def _keypoints(self, gray: np.ndarray, fixation_xy: tuple[float, float]) -> tuple | None:
+        """A keyframe's keypoints for the keypoint stream (:func:`looming.core.keypoints.detect_keypoints`,
+        with the 8-bit window they are tracked from); None when the window's margin leaves the image."""
+        patch = extract_window(gray, fixation_xy, self.window_px, int(_KEYPOINTS.margin_px))
+        if patch is None:
+            return None
+        return detect_keypoints(np.ascontiguousarray(patch, dtype=np.float32), self.window_px, _KEYPOINTS, self._detector, with_image=True)
 
     def _out_of_reach(self, key: _Keyframe, t_s: float) -> bool:
         """Whether the magnification or rotation from ``key`` to ``t_s`` is beyond the matcher's reach."""
@@ -615,6 +667,9 @@ class RobustMethod:
                 inflate = math.sqrt(max(1.0, self._z2["spectral"])) if am > 0 else 1.0
                 z = self._filter.measure(q.key.ref_id, q.ell - (q.match.log_scale - q.spectral_log_scale), self.config.spectral_noise * inflate)
                 self._note_innovation("spectral", z * inflate, decay)
+        n_keypoint = 0
+        if self._fuse_kp:
+            n_keypoint = self._fuse_keypoints(meas, gray, fixation_xy, rate, decay)
         self._strain_rates.append((m.strain_p / x, m.strain_q / x))
         L, std = self._filter.looming, self._filter.std
         self._looming = L
@@ -658,7 +713,7 @@ class RobustMethod:
             "strain_pq": (round(m.strain_p, 5), round(m.strain_q, 5)), "log_scale": round(m.log_scale, 5), "corr": m.corr,
             "baseline_s": x, "log_range_ratio": best.ell, "log_scale_spectral": round(best.spectral_log_scale, 5), "direct_corr": best.direct_corr,
             "rotation_rad": m.rotation_rad, "range_ratio": math.exp(-self._filter.log_range), "matches": len(meas),
-            "baselines_s": [round(t_s - q.key.t_s, 6) for q in meas], "direct": best.direct, "gyro_readout": best.gyro,
+            "baselines_s": [round(t_s - q.key.t_s, 6) for q in meas], "direct": best.direct, "gyro_readout": best.gyro, "keypoint_matches": n_keypoint,
             "looming_filter_std_per_s": std, "foreshortening_std_per_s": ambiguity, "blur_change": m.blur,
         })
         if not self._filter.supported:
