@@ -71,6 +71,19 @@ def test_bench_command_smoke(tmp_path, capsys):
     assert len(saved["rows"]) == len(rows) and saved["config"]["end_mm"] == 900.0
 
 
+def test_bench_temporal_runs_each_baseline_also_through_the_filter(capsys):
+    """``--temporal``: each baseline (not the paper's or the default method, which have their own filters)
+    also as ``NAME:temporal=true``, on the same frames."""
+    argv = ["bench", "--json", "--quiet", "--methods", "horn,robust", "--textures", "blobs", "--slants", "0", "--end-mm", "900",
+            "--conditions", "standard", "--temporal"]
+    assert main(argv) == 0
+    rows = json.loads(capsys.readouterr().out)["rows"]
+    assert [r["method"] for r in rows] == ["horn", "horn:temporal=true", "robust"]
+    by = {r["method"]: r for r in rows}
+    # Horn is exact on the clean approach either way (measured: 0.03 % plain, 0.04 % filtered)
+    assert by["horn:temporal=true"]["valid_fraction"] > 0.8 and by["horn:temporal=true"]["median_rel_err"] < 0.01
+
+
 @pytest.mark.parametrize(
     "argv,needle",
     [

@@ -26,6 +26,8 @@ def bench(
     redraw_fraction: Optional[float] = typer.Option(None, "--redraw-fraction", help="Share of the discs redrawn every frame in dynamic_texture (default 0.3)."),
     real: Optional[list[Path]] = typer.Option(None, "--real", help="Labelled real sequence folders (frames + truth.json), comma-separated or the option repeated, run beside the rendered conditions (the true track, mode given)."),
     real_window_px: int = typer.Option(64, "--real-window-px", help="Measuring window on the real sequences."),
+    temporal: bool = typer.Option(False, "--temporal", help="Also run each baseline among the methods with the default method's causal "
+                                  "filter over several baselines (NAME:temporal=true), beside its plain two-frame step."),
     threads: int = typer.Option(1, "--threads", min=1, max=256, help="OpenCV threads while timing (default 1: per-frame cost on one core; at most 256)."),
     no_plot: bool = typer.Option(False, "--no-plot", help="With --out, skip the PNG."),
     quiet: bool = typer.Option(False, "--quiet", help="No progress lines on stderr."),
@@ -61,6 +63,10 @@ def bench(
         for p in cfg.real:
             load_sequence(p, max_frames=3)  # a bad folder fails now, before anything is rendered
     cfg.method_names()  # fail early on an unknown method
+    if temporal:
+        from ..core.methods import with_temporal
+
+        cfg = b.with_overrides(cfg, methods=tuple(with_temporal(cfg.method_names())))
     if out is not None:
         from ..core.io import writable_dir
 
