@@ -700,7 +700,7 @@ def test_the_json_check_fails_on_a_key_renamed_or_left_out():
 
 _SUMMARY = re.compile(
     r"(?P<frames>\d+) frames, (?P<valid>\d+)% valid"
-    r"(?:; approaching for (?P<dur>[\d.]+) s \((?P<n>\d+) frames?\): median looming (?P<med>[\d.]+) /s \(time to contact [\d.]+ s\)"
+    r"(?:; approaching for (?P<dur>[\d.]+) s \((?P<n>\d+) frames?\): median looming (?P<med>[\d.]+) /s \(time to contact (?P<ttc>[\d.]+) s\)"
     r"(?:, least time to contact (?P<min>[\d.]+) s at (?P<mint>[\d.]+) s)?|(?P<not>; not approaching))"
     r"(?:; (?P<seg>\d+) fixation segments)?(?:; (?P<nw>\d+) warnings?, the first at (?P<wt>[\d.]+) s \(point (?P<wp>\d+)\))?"
     r"(?:; truth: (?P<tn>\d+) frames? compared(?:, median relative error (?P<trel>[\d.]+) % \(over the (?P<ta>\d+) approaching\))?"
@@ -721,7 +721,14 @@ def check_summary_line(line: str, command: Command) -> None:
     if g["tn"] is not None:
         truth = {"frames_compared": int(g["tn"]), "median_rel_error_approaching": g["trel"] / 100 if g["trel"] is not None else None,
                  "approaching_frames_compared": int(g["ta"] or 0), "median_abs_error_per_s": g["tabs"]}
-    assert _summary_line(s, g["method"], "s", None, truth) == line, "the line is not what the CLI writes for its own numbers"
+    built = _summary_line(s, g["method"], "s", None, truth)
+    if g["med"] is not None:
+        # the CLI writes 1 / median looming from the unrounded median: from the printed 4 decimals it may round the
+        # other way (0.1198 -> 8.35), so the stated time to contact need only be 1 / median within that rounding
+        med, ttc = g["med"], g["ttc"]
+        assert abs(ttc - 1 / med) <= 0.05 + 0.00005 / med**2 + 1e-9, f"time to contact {ttc} s is not 1 / {med}"
+        built = re.sub(r"\(time to contact [\d.]+ s\)", f"(time to contact {m['ttc']} s)", built, count=1)
+    assert built == line, "the line is not what the CLI writes for its own numbers"
     assert (truth is not None) == ("--truth" in command.words), f"{command.id}: with --truth the line ends with the comparison, else not"
 
 
