@@ -130,3 +130,22 @@ def test_update_arguments_refused() -> None:
     with pytest.raises(LoomingError) as exc:
         m.update(gray, 0.1, (64.0, 48.0), None, angular_velocity_rad_s=(1.0, 2.0))
     _one_line(exc)
+
+
+@pytest.mark.parametrize("opts", [{"confidence_contrast_factor": 5e-324}, {"min_contrast": 0.0}, {"min_match_corr": 1.0}])
+def test_confidence_at_the_ends_of_its_options_is_finite(opts):
+    """The confidence divides by the contrast of full confidence and by 1 - min_match_corr: at the ends of their
+    ranges (a factor that underflows to 0, no contrast floor, a correlation floor of 1) it is finite, in [0, 1]
+    (fuzz seed 2860 of benchmarks/fuzz.py --public --seed 23 raised ZeroDivisionError)."""
+    from looming import LoomingEstimator
+    from looming.synthetic.scenes import ApproachScene
+
+    scene = ApproachScene("gravel", end_mm=880.0, step_mm=20.0)
+    frames = list(scene.frames())
+    if opts.get("min_match_corr") == 1.0:  # only a frame identical to its keyframe correlates at 1
+        frames = [frames[0], frames[0], *frames[1:]]
+    est = LoomingEstimator(scene.camera, 64, method="robust", **opts)
+    out = [est.update(f.image, float(k)) for k, f in enumerate(frames)]
+    assert all(0.0 <= e.confidence <= 1.0 and np.isfinite(e.confidence) for e in out)
+    if opts.get("min_match_corr") != 1.0:
+        assert sum(e.valid for e in out) >= 3

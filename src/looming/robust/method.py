@@ -367,8 +367,9 @@ class RobustMethod:
     def _confidence(self, m: SpectralMatch, spec: LogPolarSpectrum) -> float:
         """The match's correlation above ``min_match_corr``, scaled down at low contrast."""
         cfg = self.config
-        conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr)
-        return float(np.clip(conf_match, 0.0, 1.0) * min(1.0, spec.contrast / (cfg.confidence_contrast_factor * cfg.min_contrast)))
+        conf_match = (m.corr - cfg.min_match_corr) / (1.0 - cfg.min_match_corr) if cfg.min_match_corr < 1.0 else 1.0
+        full = cfg.confidence_contrast_factor * cfg.min_contrast  # the contrast of full confidence (0: any)
+        return float(np.clip(conf_match, 0.0, 1.0) * (min(1.0, spec.contrast / full) if full > 0 else 1.0))
 
     def _measure(self, key: _Keyframe, gray: np.ndarray, t_s: float, fixation_xy: tuple[float, float], rate: float | None,
                  slant_seen: tuple[float, float, float, float] | None, gyro: bool, first: bool) -> _Measurement | str:
