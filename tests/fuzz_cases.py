@@ -1003,26 +1003,20 @@ def _config_use(obj: Any, qual: str, fx: _Fixtures, log: list[str]) -> list[Any]
 
         log.append("  -> generate_world(cfg)")
         return [generate_world(obj, 0)]
-    if name in ("SimConfig",):
-        from looming.sim.episode import ClosedLoop
-
-        log.append("  -> ClosedLoop(cfg).step() x 2")
-        loop = ClosedLoop(obj, seed=0)
-        try:
-            loop.step()
-            loop.step()
-            return [loop.t_s]
-        finally:
-            loop.close()
-    if name in ("VehicleConfig", "CameraConfig", "HeadConfig", "PerceptionConfig", "ControllerConfig"):
+    if name in ("SimConfig", "VehicleConfig", "CameraConfig", "HeadConfig", "PerceptionConfig", "ControllerConfig"):
         import dataclasses
 
         from looming.sim.episode import ClosedLoop
 
-        field_name = {"VehicleConfig": "vehicle", "CameraConfig": "camera", "HeadConfig": "head", "PerceptionConfig": "perception",
-                      "ControllerConfig": "controller"}[name]
-        log.append(f"  -> ClosedLoop(SimConfig({field_name}=cfg)).step() x 2")
-        loop = ClosedLoop(dataclasses.replace(fx.get("sim_config"), **{field_name: obj}), seed=0)
+        if name == "SimConfig":
+            log.append("  -> ClosedLoop(cfg).step() x 2")
+            sim_cfg = obj
+        else:
+            field_name = {"VehicleConfig": "vehicle", "CameraConfig": "camera", "HeadConfig": "head", "PerceptionConfig": "perception",
+                          "ControllerConfig": "controller"}[name]
+            log.append(f"  -> ClosedLoop(SimConfig({field_name}=cfg)).step() x 2")
+            sim_cfg = dataclasses.replace(fx.get("sim_config"), **{field_name: obj})
+        loop = ClosedLoop(sim_cfg, seed=0)
         try:
             loop.step()
             loop.step()

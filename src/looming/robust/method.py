@@ -482,19 +482,16 @@ class RobustMethod:
         them track, into the filter with ``keypoint_noise`` (or their own standard error, where larger);
         the number of pairs measured so."""
         cfg = self.config
-        img = self._keypoint_image(gray, fixation_xy)
+        # The pair's own corrections carried over: the off-axis move, and with an encoder's slant rate the strain
+        # term of the turning surface.  Where the image's own evidence of turning corrected the pair's reading,
+        # the keypoints' mean scale is biased as the uncorrected reading is: it stays out (docs/robust.md).
+        pairs = [(q, q.range_.ell - q.match.log_scale) for q in meas if q.key.keypoints is not None]
+        pairs = [(q, turn) for q, turn in pairs if rate is not None or turn == 0.0]
+        img = self._keypoint_image(gray, fixation_xy) if pairs else None
         if img is None:
             return 0
         n = 0
-        for q in meas:
-            if q.key.keypoints is None:
-                continue
-            # The pair's own corrections carried over: the off-axis move, and with an encoder's slant rate the strain
-            # term of the turning surface.  Where the image's own evidence of turning corrected the pair's reading,
-            # the keypoints' mean scale is biased as the uncorrected reading is: it stays out (docs/robust.md).
-            turn = q.range_.ell - q.match.log_scale
-            if rate is None and turn != 0.0:
-                continue
+        for q, turn in pairs:
             k = tracked_scale(q.key.keypoints, img, _KEYPOINTS)
             if not k.valid:
                 continue
